@@ -91,11 +91,15 @@ class Camera:
         """(3,) camera centre in world units."""
         return self.world_from_cam[:3, 3].copy()
 
-    def scaled(self, factor: float) -> Camera:
-        """The same camera for an image resized by 1/factor (width // factor pixels wide)."""
+    def scaled(self, factor: int) -> Camera:
+        """The same camera for its image cropped to multiples of ``factor`` and box-averaged by it.
+
+        The crop drops only right/bottom pixels, so pixel coordinates divide exactly: (u, v) becomes
+        (u / factor, v / factor), and the image is width // factor by height // factor pixels.
+        """
         w, h = int(self.width // factor), int(self.height // factor)
-        sx, sy = w / self.width, h / self.height
-        return replace(self, fx=self.fx * sx, fy=self.fy * sy, cx=self.cx * sx, cy=self.cy * sy, width=w, height=h)
+        return replace(self, fx=self.fx / factor, fy=self.fy / factor, cx=self.cx / factor, cy=self.cy / factor,
+                       width=w, height=h)
 
 
 def look_at(eye, target, up=(0.0, 0.0, 1.0)) -> np.ndarray:
@@ -193,7 +197,7 @@ def intrinsics_json(cam: Camera) -> dict:
 def to_transforms(cams: list[Camera], file_paths: list[str]) -> dict:
     """transforms.json content: intrinsics at the top when all cameras share them, else per frame."""
     intr = [intrinsics_json(c) for c in cams]
-    shared = all(i == intr[0] for i in intr)
+    shared = bool(intr) and all(i == intr[0] for i in intr)
     meta = dict(intr[0]) if shared else {}
     meta["frames"] = []
     for cam, path, i in zip(cams, file_paths, intr):

@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import argparse
+import os
 import sys
+from pathlib import Path
 
 from radiance.errors import InputError
 
@@ -61,7 +63,160 @@ def _cmd_synth(args) -> int:
     return 0
 
 
-COMMANDS = {"info": (_add_info, _cmd_info), "synth": (_add_synth, _cmd_synth)}
+def _add_poses(sub):
+    p = sub.add_parser("poses", help="camera poses from photos (COLMAP): an LLFF / transforms.json dataset")
+    p.add_argument("photos", help="folder of JPEG/PNG photos (never modified)")
+    p.add_argument("--out", required=True, help="dataset folder to write (SCENE)")
+    p.add_argument("--matcher", choices=["auto", "exhaustive", "sequential"], default="auto",
+                   help="auto: sequential when consecutive photos overlap (frames of a walk or video), "
+                        "else exhaustive (default auto)")
+    p.add_argument("--max-size", type=int, default=None, metavar="PX",
+                   help="longest image side SIFT sees, in pixels (default 1600)")
+    cam = p.add_mutually_exclusive_group()
+    cam.add_argument("--single-camera", dest="single_camera", action="store_true", default=True,
+                     help="one shared camera for all photos (default)")
+    cam.add_argument("--per-image-camera", dest="single_camera", action="store_false",
+                     help="a camera per photo (mixed cameras or zoom)")
+    p.add_argument("--force", action="store_true", help="start over instead of reusing finished stages")
+
+
+def _cmd_poses(args) -> int:
+    from dataclasses import replace
+
+    from radiance import colmap
+
+    opts = replace(colmap.PosesOptions(), matcher=args.matcher, single_camera=args.single_camera,
+                   force=args.force)
+    if args.max_size is not None:
+        opts = replace(opts, max_size=args.max_size)
+    print(colmap.format_summary(colmap.run_poses(args.photos, args.out, opts)))
+    return 0
+
+
+def _add_fit(sub):
+    p = sub.add_parser("fit", help="fit a voxel-grid radiance field to a dataset folder")
+    p.add_argument("data", nargs="?", help="dataset folder (LLFF, transforms.json, COLMAP or synth)")
+    p.add_argument("--out", help="run folder (checkpoints, metrics, config)")
+    p.add_argument("--resume", metavar="RUN", help="continue an interrupted run from its last checkpoint")
+    p.add_argument("--preset", choices=["default", "tiny"], default="default")
+    p.add_argument("--epochs", type=int, help="epochs to train (default 20); with --resume, the new total")
+    p.add_argument("--downscale", type=int, help="train on images reduced N times by area averaging")
+    p.add_argument("--holdout-every", type=int, help="hold out every Nth image (overrides the format's split)")
+    p.add_argument("--batch-rays", type=int, help="rays per step")
+    p.add_argument("--grid-res", type=int, help="final voxels along the box's longest axis")
+    p.add_argument("--background", choices=["auto", "white", "black", "learned"])
+    p.add_argument("--tv", type=float, help="total-variation weight on the density grid (sparse captures)")
+    p.add_argument("--seed", type=int)
+    p.add_argument("--device", choices=["cpu", "cuda"])
+    p.add_argument("--no-progress", action="store_true", help="no progress bar (epoch lines only)")
+
+
+def _fit_config(args):
+    """RunConfig from a preset (or a resumed run's config.json) and the flags given."""
+    from radiance.config import RunConfig
+
+    if args.resume:
+        path = Path(args.resume) / "config.json"
+        if not path.is_file():
+            raise InputError(f"{path} is missing: nothing to resume in {args.resume}")
+        cfg = RunConfig.from_json(path.read_text())
+    else:
+        if not args.data or not args.out:
+            raise InputError("radiance fit needs DATA and --out RUN (or --resume RUN)")
+        cfg = RunConfig.tiny() if args.preset == "tiny" else RunConfig.default()
+        cfg.data = str(Path(args.data).resolve())
+    flags = {"downscale": (cfg, "downscale"), "holdout_every": (cfg, "holdout_every"), "device": (cfg, "device"),
+             "epochs": (cfg.fit, "epochs"), "batch_rays": (cfg.fit, "batch_rays"), "seed": (cfg.fit, "seed"),
+             "background": (cfg.fit, "background"), "tv": (cfg.fit, "tv_weight"), "grid_res": (cfg.field, "grid_res")}
+    for flag, (obj, attr) in flags.items():
+        value = getattr(args, flag)
+        if value is not None:
+            if args.resume and flag not in ("epochs", "device"):
+                raise InputError(f"--{flag.replace('_', '-')} cannot change on --resume; start a new run instead")
+            setattr(obj, attr, value)
+    return cfg
+
+
+def _cmd_fit(args) -> int:
+    from radiance import backend
+
+    cfg = _fit_config(args)
+    run_dir = Path(args.resume or args.out)
+    backend.use_variant(cfg.device)
+    from radiance.dataset import load_dataset
+    from radiance.fit import fit
+
+    check_writable(run_dir)
+    dataset = load_dataset(cfg.data, downscale=cfg.downscale, holdout_every=cfg.holdout_every)
+    result = fit(dataset, cfg, run_dir, resume=bool(args.resume), progress=not args.no_progress)
+    last = result.metrics[-1] if result.metrics else None
+    if last:
+        print(f"fitted {last.epoch} epochs: held-out PSNR {last.psnr:.2f} dB; run in {run_dir}")
+    return 0
+
+
+def _add_render(sub):
+    p = sub.add_parser("render", help="render a fitted run: held-out views, depth, errors, orbit GIF")
+    p.add_argument("run", help="run folder written by radiance fit")
+    p.add_argument("--epoch", type=int, help="checkpoint epoch (default: the newest)")
+    p.add_argument("--orbit", action=argparse.BooleanOptionalAction, default=True, help="render the orbit GIF")
+    p.add_argument("--frames", type=int, help="orbit frames (default 120)")
+    p.add_argument("--device", choices=["cpu", "cuda"])
+    p.add_argument("--no-progress", action="store_true")
+
+
+def _cmd_render(args) -> int:
+    from radiance import backend
+
+    backend.use_variant(args.device or "cpu")
+    from radiance.evaluate import render_run
+
+    check_writable(Path(args.run))
+    out = render_run(args.run, epoch=args.epoch, orbit=args.orbit, frames=args.frames,
+                     progress=not args.no_progress)
+    table = (out / "test" / "metrics.md").read_text().strip().splitlines()
+    print(table[-1] if len(table) > 2 else "no held-out views")
+    print(f"renders written to {out}")
+    return 0
+
+
+def _add_demo(sub):
+    p = sub.add_parser("demo", help="synthesize the default scene, fit it and render the orbit GIF")
+    p.add_argument("--out", default="out/demo", help="folder for the dataset and the run (default out/demo)")
+    p.add_argument("--scene", default="table")
+    p.add_argument("--epochs", type=int, default=10)
+    p.add_argument("--views", type=int, default=60)
+    p.add_argument("--res", type=int, default=100)
+
+
+def _cmd_demo(args) -> int:
+    out = Path(args.out)
+    data, run = out / "data", out / "run"
+    steps = []
+    if not (data / "manifest.json").is_file():
+        steps.append(["synth", args.scene, str(data), "--views", str(args.views), "--res", str(args.res)])
+    steps.append(["fit", str(data), "--out", str(run), "--epochs", str(args.epochs)])
+    steps.append(["render", str(run)])
+    for argv in steps:
+        print("radiance " + " ".join(argv))
+        status = COMMANDS[argv[0]][1](build_parser().parse_args(argv))
+        if status:
+            return status
+    print(f"orbit GIF: {run / 'render' / 'orbit.gif'}")
+    return 0
+
+
+def check_writable(folder: Path) -> None:
+    """InputError unless ``folder`` exists as a writable folder or can be created."""
+    probe = folder
+    while not probe.exists():
+        probe = probe.parent
+    if not probe.is_dir() or not os.access(probe, os.W_OK | os.X_OK):
+        raise InputError(f"cannot write to {folder} ({probe} is not a writable folder); choose another --out")
+
+
+COMMANDS = {"info": (_add_info, _cmd_info), "synth": (_add_synth, _cmd_synth), "poses": (_add_poses, _cmd_poses),
+            "fit": (_add_fit, _cmd_fit), "render": (_add_render, _cmd_render), "demo": (_add_demo, _cmd_demo)}
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -1,0 +1,94 @@
+"""`radiance poses` against ground truth: render a textured scene with `radiance synth`, pose its images,
+align to the true cameras (Umeyama similarity) and print rotation and camera-centre errors.
+
+    .venv/bin/python benchmarks/poses_accuracy.py [--scene NAME] [--views 60] [--res 400] [--rig hemisphere]
+
+Pass: every view registers, median rotation error < 0.5 deg, median centre error < 1% of the camera
+distance (mean distance of the true cameras from their centroid).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import shutil
+import sys
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+from radiance import colmap
+from radiance.camera import from_transforms_frame
+
+MAX_ROT_DEG, MAX_CENTRE_FRAC = 0.5, 0.01
+
+
+def truth_cameras(folder: Path) -> dict:
+    """name -> ground-truth Camera from every transforms*.json in a synth folder (by image file name)."""
+    out = {}
+    for f in sorted(folder.glob("transforms*.json")):
+        meta = json.loads(f.read_text())
+        for frame in meta["frames"]:
+            path = Path(frame["file_path"])
+            name = path.name if path.suffix else path.name + ".png"
+            out[name] = from_transforms_frame(meta, frame)
+    return out
+
+
+def synth_images(folder: Path) -> list[Path]:
+    """The rendered sRGB images of a synth folder (PNG files under images/, any depth)."""
+    return sorted(p for p in (folder / "images").rglob("*.png"))
+
+
+def check(scene: str, views: int, res: int, rig: str, work: Path, seed: int = 0, spp: int | None = None,
+          opts: colmap.PosesOptions = colmap.PosesOptions()) -> dict:
+    """Render, pose and score one synth dataset; returns the numbers (degrees, fractions)."""
+    from radiance import synth
+
+    data = work / "synth"
+    synth.synthesize(scene, str(data), views=views, test_views=0, res=res, spp=spp, rig=rig, seed=seed)
+    photos = work / "photos"
+    photos.mkdir()
+    for p in synth_images(data):
+        shutil.copyfile(p, photos / p.name)
+    r = colmap.run_poses(photos, work / "scene", opts)
+    names, cams, _ = colmap.read_sparse_model(work / "scene" / "sparse" / "0")
+    est = dict(zip(names, cams))
+    rot, centre, dist = colmap.align_and_score(est, truth_cameras(data))
+    return {"views": len(list(photos.iterdir())), "registered": len(r.names),
+            "median_rot_deg": float(np.median(rot)), "max_rot_deg": float(rot.max()),
+            "median_centre_frac": float(np.median(centre) / dist), "max_centre_frac": float(centre.max() / dist),
+            "reproj_px": r.reproj_px, "seconds": dict(r.stage_seconds)}
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--scene", default=None, help="synth scene (default: every scene)")
+    p.add_argument("--views", type=int, default=60)
+    p.add_argument("--res", type=int, default=400)
+    p.add_argument("--rig", default="hemisphere")
+    p.add_argument("--spp", type=int, default=None, help="samples per pixel (default: the scene's own)")
+    args = p.parse_args(argv)
+    from radiance import backend
+
+    backend.use_variant("cpu")
+    from radiance import synth
+
+    scenes = [args.scene] if args.scene else [name for name, _ in synth.list_scenes()]
+    ok = True
+    for scene in scenes:
+        with tempfile.TemporaryDirectory() as tmp:
+            m = check(scene, args.views, args.res, args.rig, Path(tmp), spp=args.spp)
+        good = (m["registered"] == m["views"] and m["median_rot_deg"] < MAX_ROT_DEG
+                and m["median_centre_frac"] < MAX_CENTRE_FRAC)
+        ok &= good
+        print(f"{scene:12s} registered {m['registered']}/{m['views']}  rotation median {m['median_rot_deg']:.3f} "
+              f"max {m['max_rot_deg']:.3f} deg  centre median {100 * m['median_centre_frac']:.3f}% max "
+              f"{100 * m['max_centre_frac']:.3f}% of camera distance  reproj {m['reproj_px']:.2f} px  "
+              f"{'PASS' if good else 'FAIL'}", flush=True)
+    return 0 if ok else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,822 @@
+"""Photos -> pycolmap -> list[Camera]: the only module that knows COLMAP.
+
+Reading a finished model (``read_sparse_model``, ``load_sparse_model``) is pure Python + numpy: it parses
+COLMAP's binary ``cameras.bin`` / ``images.bin`` / ``points3D.bin`` itself, so loaders never import
+pycolmap. COLMAP stores ``cam_from_world`` (x_cam = R @ x_world + t, OpenCV camera axes);
+``camera.from_colmap`` turns that into a Camera, and this is the only place the conversion happens.
+
+``run_poses`` (``radiance poses PHOTOS --out SCENE``) runs structure-from-motion. Every pycolmap call runs
+in a child process (``python -m radiance.colmap STAGE ...``): glog's hundreds of lines go to
+SCENE/colmap/log.txt, a crash cannot take the user's process down, and the Pillow-after-pycolmap heap
+trap (TRAPS.md) never reaches the user's PNG writes. Stages: read (decode every photo; EXIF orientation
+applied in a working copy, truncated files skipped by name), features (SIFT, one shared SIMPLE_RADIAL
+camera by default, longest side ``max_size``), matching, mapping (incremental, init_min_tri_angle 4 as
+LLFF), undistortion (PINHOLE), then images_{2,4,8}, poses_bounds.npy and transforms.json.
+
+Matching and folds. A capture walked around a symmetric object (a round can on repetitive floor tiles)
+has photos from opposite sides that look alike; any matcher that pairs far-apart photos (exhaustive, or
+COLMAP's sequential default with ``quadratic_overlap``, which pairs i with i+2^k) lets those false pairs
+fold the model (beer: a 169-175 degree jump between consecutive frames). Frames of a walk or video only
+need their neighbours, so ``auto`` first matches each photo with its next ``overlap`` (10) photos by
+name, no quadratic jumps; if at least 80% of consecutive photos then match each other the set is a
+sequence and that is all, else (an unordered photo set) exhaustive matching is added. Loop detection
+would need a vocabulary-tree file that is not available offline. A finished model whose consecutive
+photos turn more than 60 degrees, in a set that behaves like a sequence, gets a warning.
+
+Bad photos. Fewer than 5 photos, an empty or missing folder, or an unwritable output fail before any
+work. Photos that do not register are named and left out of images/ and of every pose file. When fewer
+than 60% of the readable photos (or fewer than 5) register, the run stops and names them: usual causes
+are blur, too little overlap, a plain background, moving objects. Several models: the largest is kept,
+the photos of the others are named. Under 20 registered photos is a warning (fields need more views).
+"""
+
+from __future__ import annotations
+
+import re
+import struct
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+
+import PIL.Image  # noqa: F401  (TRAPS: Pillow must be imported before pycolmap, or the next PNG write aborts)
+import numpy as np
+
+from radiance.camera import Camera, from_colmap, to_llff_row
+from radiance.errors import InputError
+
+# COLMAP camera model ids (src/colmap/sensor/models.h) of the pinhole models a Camera holds exactly.
+SIMPLE_PINHOLE, PINHOLE = 0, 1
+MODEL_NAMES = {0: "SIMPLE_PINHOLE", 1: "PINHOLE", 2: "SIMPLE_RADIAL", 3: "RADIAL", 4: "OPENCV",
+               5: "OPENCV_FISHEYE", 6: "FULL_OPENCV", 7: "FOV", 8: "SIMPLE_RADIAL_FISHEYE",
+               9: "RADIAL_FISHEYE", 10: "THIN_PRISM_FISHEYE", 11: "RAD_TAN_THIN_PRISM_FISHEYE"}
+NUM_PARAMS = {0: 3, 1: 4, 2: 4, 3: 5, 4: 8, 5: 8, 6: 12, 7: 5, 8: 4, 9: 5, 10: 12, 11: 16}
+
+
+# ---------------------------------------------------------------- reading a sparse model
+
+@dataclass(frozen=True)
+class SparseModel:
+    """A COLMAP sparse model, sorted by image name.
+
+    names: (N,) image names; cameras: (N,) pinhole Camera (OpenCV axes, world units) in that order.
+    points: (P, 3) float64 world points; point_errors: (P,) float64 reprojection error (pixels).
+    point_ids_per_image: (N,) int64 arrays of row indices into ``points`` that each image observes.
+    """
+
+    names: list[str]
+    cameras: list[Camera]
+    points: np.ndarray
+    point_errors: np.ndarray
+    point_ids_per_image: list[np.ndarray]
+
+
+class _Reader:
+    """Little-endian cursor over a COLMAP .bin file's bytes."""
+
+    def __init__(self, path: Path):
+        self.path, self.data, self.pos = path, path.read_bytes(), 0
+
+    def take(self, fmt: str):
+        size = struct.calcsize("<" + fmt)
+        if self.pos + size > len(self.data):
+            raise InputError(f"{self.path} is truncated; re-run `radiance poses --force` to rewrite it")
+        out = struct.unpack_from("<" + fmt, self.data, self.pos)
+        self.pos += size
+        return out
+
+    def array(self, dtype, count: int) -> np.ndarray:
+        dt = np.dtype(dtype)
+        end = self.pos + dt.itemsize * count
+        if end > len(self.data):
+            raise InputError(f"{self.path} is truncated; re-run `radiance poses --force` to rewrite it")
+        out = np.frombuffer(self.data, dtype=dt, count=count, offset=self.pos)
+        self.pos = end
+        return out
+
+    def cstring(self) -> str:
+        end = self.data.find(b"\0", self.pos)
+        if end < 0:
+            raise InputError(f"{self.path} is truncated; re-run `radiance poses --force` to rewrite it")
+        out = self.data[self.pos:end].decode("utf-8")
+        self.pos = end + 1
+        return out
+
+
+def _read_cameras_bin(path: Path) -> dict[int, tuple[int, int, int, np.ndarray]]:
+    """camera_id -> (model_id, width, height, params) from cameras.bin."""
+    r = _Reader(path)
+    (n,) = r.take("Q")
+    out = {}
+    for _ in range(n):
+        cam_id, model_id, w, h = r.take("iiQQ")
+        if model_id not in NUM_PARAMS:
+            raise InputError(f"{path}: unknown COLMAP camera model id {model_id}")
+        out[cam_id] = (model_id, w, h, r.array("<f8", NUM_PARAMS[model_id]).copy())
+    return out
+
+
+def _read_images_bin(path: Path) -> list[tuple[str, int, np.ndarray, np.ndarray, np.ndarray]]:
+    """(name, camera_id, qvec wxyz (4,), tvec (3,), observed point3D ids (K,) int64) per image."""
+    r = _Reader(path)
+    (n,) = r.take("Q")
+    out = []
+    rec = np.dtype([("x", "<f8"), ("y", "<f8"), ("id", "<i8")])
+    for _ in range(n):
+        _, qw, qx, qy, qz, tx, ty, tz, cam_id = r.take("i7di")
+        name = r.cstring()
+        (n2d,) = r.take("Q")
+        ids = r.array(rec, n2d)["id"]
+        out.append((name, cam_id, np.array([qw, qx, qy, qz]), np.array([tx, ty, tz]), ids[ids >= 0].copy()))
+    return out
+
+
+def _read_points_bin(path: Path) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(point ids (P,) int64, xyz (P, 3) float64, errors (P,) float64) from points3D.bin."""
+    r = _Reader(path)
+    (n,) = r.take("Q")
+    ids, xyz, err = np.empty(n, np.int64), np.empty((n, 3)), np.empty(n)
+    for i in range(n):
+        pid, x, y, z, _, _, _, e, track_len = r.take("Q3d3BdQ")
+        ids[i], xyz[i], err[i] = pid, (x, y, z), e
+        r.pos += 8 * track_len  # (image_id int32, point2D_idx int32) per observation
+    if r.pos > len(r.data):
+        raise InputError(f"{path} is truncated; re-run `radiance poses --force` to rewrite it")
+    return ids, xyz, err
+
+
+def quat_to_rotation(q_wxyz: np.ndarray) -> np.ndarray:
+    """(3, 3) rotation of a unit quaternion given as (w, x, y, z), COLMAP's order."""
+    w, x, y, z = np.asarray(q_wxyz, dtype=np.float64) / np.linalg.norm(q_wxyz)
+    return np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+                     [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+                     [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]])
+
+
+def _model_dir(sparse_dir) -> Path:
+    """The folder holding cameras.bin: ``sparse_dir`` itself, or its ``0/`` (SCENE/sparse -> sparse/0)."""
+    d = Path(sparse_dir)
+    for cand in (d, d / "0", d / "sparse" / "0"):
+        if all((cand / f).is_file() for f in ("cameras.bin", "images.bin", "points3D.bin")):
+            return cand
+    raise InputError(f"{d} holds no COLMAP model (cameras.bin, images.bin, points3D.bin); "
+                     f"make one with `radiance poses PHOTOS --out SCENE`")
+
+
+def load_sparse_model(sparse_dir) -> SparseModel:
+    """Everything ``poses_bounds`` needs from a COLMAP binary model; see SparseModel for shapes.
+
+    Only pinhole cameras (PINHOLE, SIMPLE_PINHOLE: what undistortion writes) are accepted; any other
+    model raises InputError naming the file and the fix.
+    """
+    d = _model_dir(sparse_dir)
+    cams = _read_cameras_bin(d / "cameras.bin")
+    images = sorted(_read_images_bin(d / "images.bin"), key=lambda im: im[0])
+    pids, xyz, err = _read_points_bin(d / "points3D.bin")
+    row_of = {int(p): i for i, p in enumerate(pids)}
+    names, cameras, per_image = [], [], []
+    for name, cam_id, q, t, ids in images:
+        if cam_id not in cams:
+            raise InputError(f"{d / 'images.bin'}: image {name} refers to missing camera {cam_id}")
+        model_id, w, h, p = cams[cam_id]
+        if model_id == SIMPLE_PINHOLE:
+            fx = fy = p[0]
+            cx, cy = p[1], p[2]
+        elif model_id == PINHOLE:
+            fx, fy, cx, cy = p
+        else:
+            raise InputError(f"{d / 'cameras.bin'} has a {MODEL_NAMES[model_id]} camera (lens distortion); "
+                             f"undistort it first: `radiance poses PHOTOS --out SCENE` writes PINHOLE cameras")
+        names.append(name)
+        cameras.append(from_colmap(quat_to_rotation(q), t, fx, fy, cx, cy, w, h))
+        per_image.append(np.unique(np.array([row_of[int(i)] for i in ids if int(i) in row_of], dtype=np.int64)))
+    return SparseModel(names, cameras, xyz, err, per_image)
+
+
+def read_sparse_model(sparse_dir) -> tuple[list[str], list[Camera], np.ndarray]:
+    """Image names (sorted), their pinhole Cameras and the (P, 3) float64 world points of a COLMAP model.
+
+    sparse_dir: the folder with cameras.bin/images.bin/points3D.bin (``SCENE/sparse/0``; ``SCENE/sparse``
+    and ``SCENE`` also work). Cameras: OpenCV axes, world units, PINHOLE/SIMPLE_PINHOLE intrinsics in
+    pixels. Raises InputError for a missing or truncated model, or a camera with lens distortion.
+    """
+    m = load_sparse_model(sparse_dir)
+    return m.names, m.cameras, m.points
+
+
+# ---------------------------------------------------------------- pure pose math
+
+def llff_poses_bounds(model: SparseModel) -> np.ndarray:
+    """(N, 17) float64 LLFF rows for ``model`` (its name order), as LLFF's imgs2poses.py defines them.
+
+    Each row is ``camera.to_llff_row``: the 3x5 [down, right, back | t | (H, W, focal)] camera-to-world,
+    then near/far = the 0.1 and 99.9 percentiles of the camera z-depths (world units along the camera's
+    forward axis) of the 3D points that image observes. An image that observes no point falls back to
+    all points in front of it (LLFF itself would crash there).
+    """
+    rows = []
+    for cam, ids in zip(model.cameras, model.point_ids_per_image):
+        pts = model.points[ids] if len(ids) else model.points
+        z = (pts - cam.center) @ cam.world_from_cam[:3, 2]
+        if not len(ids):
+            z = z[z > 0]
+        if not len(z):
+            raise InputError("the model has an image that sees no 3D point; re-run with more overlapping photos")
+        rows.append(to_llff_row(cam, float(np.percentile(z, 0.1)), float(np.percentile(z, 99.9))))
+    return np.stack(rows)
+
+
+def rotation_angle_deg(r_a: np.ndarray, r_b: np.ndarray) -> float:
+    """Angle in degrees of the relative rotation between two (3, 3) rotations."""
+    r = np.asarray(r_a).T @ np.asarray(r_b)
+    # atan2(sin, cos) stays accurate near 0 and 180 degrees, where arccos of the trace does not
+    sin = np.linalg.norm([r[2, 1] - r[1, 2], r[0, 2] - r[2, 0], r[1, 0] - r[0, 1]]) / 2.0
+    return float(np.degrees(np.arctan2(sin, (np.trace(r) - 1.0) / 2.0)))
+
+
+def consecutive_rotation_jumps(cameras: list[Camera]) -> np.ndarray:
+    """(N-1,) float64 degrees between each camera's orientation and the next one's (list order)."""
+    return np.array([rotation_angle_deg(a.world_from_cam[:3, :3], b.world_from_cam[:3, :3])
+                     for a, b in zip(cameras[:-1], cameras[1:])])
+
+
+def umeyama(src: np.ndarray, dst: np.ndarray) -> tuple[float, np.ndarray, np.ndarray]:
+    """Similarity (s, R (3, 3), t (3,)) minimising sum |dst - (s R src + t)|^2 (Umeyama 1991).
+
+    src, dst: (N, 3) float64 corresponding points, N >= 3 and not collinear.
+    """
+    src, dst = np.asarray(src, dtype=np.float64), np.asarray(dst, dtype=np.float64)
+    mu_s, mu_d = src.mean(0), dst.mean(0)
+    xs, xd = src - mu_s, dst - mu_d
+    cov = xd.T @ xs / len(src)
+    u, d, vt = np.linalg.svd(cov)
+    sign = np.eye(3)
+    if np.linalg.det(u) * np.linalg.det(vt) < 0:  # keep a proper rotation, not a reflection
+        sign[2, 2] = -1.0
+    r = u @ sign @ vt
+    var_s = (xs ** 2).sum() / len(src)
+    s = float(np.trace(np.diag(d) @ sign) / var_s)
+    return s, r, mu_d - s * r @ mu_s
+
+
+def pose_errors(estimated: list[Camera], truth: list[Camera]) -> tuple[np.ndarray, np.ndarray, float]:
+    """Per-camera rotation error (deg) and centre error (world units of ``truth``) after aligning
+    ``estimated`` to ``truth`` with the similarity that best maps the estimated centres onto the true
+    ones (Umeyama). Also returns the mean distance of the true cameras from their centroid, the scale
+    to quote centre errors against."""
+    c_est = np.stack([c.center for c in estimated])
+    c_true = np.stack([c.center for c in truth])
+    s, r, t = umeyama(c_est, c_true)
+    centre_err = np.linalg.norm((s * c_est @ r.T + t) - c_true, axis=1)
+    rot_err = np.array([rotation_angle_deg(r @ e.world_from_cam[:3, :3], g.world_from_cam[:3, :3])
+                        for e, g in zip(estimated, truth)])
+    return rot_err, centre_err, float(np.linalg.norm(c_true - c_true.mean(0), axis=1).mean())
+
+
+def align_and_score(estimated: dict[str, Camera], truth: dict[str, Camera]) -> tuple[np.ndarray, np.ndarray, float]:
+    """``pose_errors`` over the photos both dicts name (name -> Camera); InputError under 3 in common."""
+    common = sorted(set(estimated) & set(truth))
+    if len(common) < 3:
+        raise InputError(f"only {len(common)} posed photos match ground-truth names; need 3 to align")
+    return pose_errors([estimated[n] for n in common], [truth[n] for n in common])
+
+
+# ---------------------------------------------------------------- photos in
+
+IMAGE_EXTS = {".jpg", ".jpeg", ".png"}  # what Pillow and COLMAP both read; other files are ignored
+MIN_PHOTOS = 5  # below this SfM has nothing to triangulate from; refused before any work
+MIN_REGISTERED_FRACTION = 0.6  # fewer registered than this (or fewer than MIN_PHOTOS): stop
+FEW_PHOTOS_WARNING = 20  # fewer registered than this: a warning, NeRF-style fits need more views
+FOLD_DEG = 60.0  # consecutive frames of a walk or a video never turn this much
+SEQUENCE_FRACTION = 0.8  # this share of consecutive photos matching each other makes the set a sequence
+DOWNSCALES = (2, 4, 8)
+
+
+@dataclass(frozen=True)
+class Photo:
+    """One usable input photo: name (file name), path, (width, height) after EXIF orientation."""
+
+    name: str
+    path: Path
+    size: tuple[int, int]
+    orientation: int
+
+
+def list_photo_files(photos_dir) -> tuple[list[Path], list[str]]:
+    """(image files sorted by name, names of ignored non-image files) in ``photos_dir``, or InputError."""
+    d = Path(photos_dir)
+    if not d.is_dir():
+        raise InputError(f"{d} is not a folder; pass the folder that holds the photos")
+    files = sorted(p for p in d.iterdir() if p.is_file() and not p.name.startswith("."))
+    images = [p for p in files if p.suffix.lower() in IMAGE_EXTS]
+    ignored = [p.name for p in files if p.suffix.lower() not in IMAGE_EXTS]
+    if not images:
+        raise InputError(f"{d} holds no JPEG or PNG photos" + (f" (only {', '.join(ignored[:3])}...)"
+                                                                 if ignored else " (it is empty)")
+                         + "; point it at the folder of photos")
+    if len(images) < MIN_PHOTOS:
+        raise InputError(f"{d} holds only {len(images)} photos; structure-from-motion needs at least "
+                         f"{MIN_PHOTOS} overlapping photos (50+ all around the object is typical)")
+    return images, ignored
+
+
+def check_writable(scene) -> None:
+    """InputError unless ``scene`` (created if missing) is a folder this process can write into."""
+    s = Path(scene)
+    try:
+        s.mkdir(parents=True, exist_ok=True)
+        probe = s / ".radiance_write_test"
+        probe.write_bytes(b"")
+        probe.unlink()
+    except OSError as exc:
+        raise InputError(f"cannot write to the output folder {s} ({exc.strerror}); "
+                         f"pick another --out or fix its permissions") from None
+
+
+def open_photo(path: Path) -> Photo:
+    """Decode ``path`` fully (catching truncated files) and read its EXIF orientation; OSError if bad."""
+    with PIL.Image.open(path) as im:
+        orientation = int(im.getexif().get(0x0112, 1) or 1)
+        im.load()
+        w, h = im.size
+    if orientation in (5, 6, 7, 8):  # 90-degree turns swap width and height
+        w, h = h, w
+    return Photo(path.name, path, (w, h), orientation)
+
+
+def check_sizes(photos: list[Photo], single_camera: bool) -> None:
+    """One shared camera needs one image size: InputError naming the odd photos otherwise."""
+    sizes = {}
+    for p in photos:
+        sizes.setdefault(p.size, []).append(p.name)
+    if len(sizes) == 1 or not single_camera:
+        return
+    main = max(sizes, key=lambda s: len(sizes[s]))
+    odd = [f"{n} ({s[0]}x{s[1]})" for s, names in sizes.items() if s != main for n in names]
+    raise InputError(f"photos differ in size: {len(sizes[main])} are {main[0]}x{main[1]} but "
+                     f"{', '.join(odd[:5])}{' ...' if len(odd) > 5 else ''} are not; remove or crop those, "
+                     f"or pass --per-image-camera")
+
+
+def stage_working_copy(photo: Photo, dst: Path) -> None:
+    """Put ``photo`` at ``dst`` as COLMAP should see it: the same bytes when no EXIF rotation applies,
+    else the pixels turned upright (Pillow's exif_transpose) and re-encoded. The input is never touched."""
+    if photo.orientation == 1:
+        if dst.exists():
+            dst.unlink()
+        try:
+            dst.hardlink_to(photo.path)  # read-only use; COLMAP never writes its inputs
+        except OSError:
+            import shutil
+
+            shutil.copyfile(photo.path, dst)
+        return
+    from PIL import ImageOps
+
+    with PIL.Image.open(photo.path) as im:
+        up = ImageOps.exif_transpose(im).convert("RGB")
+    up.save(dst, quality=95) if dst.suffix.lower() in (".jpg", ".jpeg") else up.save(dst)
+
+
+# ---------------------------------------------------------------- SfM stages (run in a child process)
+# Each runs inside `python -m radiance.colmap STAGE ARGS.json`, so pycolmap's glog lines and any crash
+# stay out of the user's process (and the Pillow/pycolmap heap trap never meets the user's PNG writes).
+
+def _sfm_features(a: dict) -> dict:
+    import pycolmap
+
+    opts = pycolmap.FeatureExtractionOptions()
+    opts.max_image_size = a["max_size"]
+    opts.sift.max_num_features = a["max_features"]
+    opts.num_threads = a["num_threads"]
+    reader = pycolmap.ImageReaderOptions()
+    reader.camera_model = a["camera_model"]
+    mode = pycolmap.CameraMode.SINGLE if a["single_camera"] else pycolmap.CameraMode.PER_IMAGE
+    pycolmap.extract_features(a["database"], a["image_dir"], image_names=a["names"], camera_mode=mode,
+                              reader_options=reader, extraction_options=opts)
+    return {}
+
+
+def _consecutive_pairs_verified(database: str, names: list[str], min_inliers: int) -> float:
+    """Fraction of consecutive photos (name order) whose pair passed geometric verification."""
+    import pycolmap
+
+    db = pycolmap.Database.open(database)
+    try:
+        id_of = {im.name: im.image_id for im in db.read_all_images()}
+        pair_ids, inliers = db.read_two_view_geometry_num_inliers()
+        good = set()
+        for pid, n in zip(pair_ids, inliers):
+            if n >= min_inliers:
+                good.add(tuple(sorted(pycolmap.pair_id_to_image_pair(pid))))
+    finally:
+        db.close()
+    pairs = [tuple(sorted((id_of[a], id_of[b]))) for a, b in zip(names[:-1], names[1:])]
+    return sum(p in good for p in pairs) / max(len(pairs), 1)
+
+
+def _sfm_match(a: dict) -> dict:
+    """Sequential matching inside a window of ``overlap`` neighbours (no quadratic jumps, see
+    FOLD notes in run_poses), then exhaustive matching when the photos turn out not to be a sequence."""
+    import pycolmap
+
+    matching = pycolmap.FeatureMatchingOptions()
+    matching.num_threads = a["num_threads"]
+    used = a["matcher"]
+    if used in ("auto", "sequential"):
+        pairing = pycolmap.SequentialPairingOptions()
+        pairing.overlap = a["overlap"]
+        pairing.quadratic_overlap = False
+        pycolmap.match_sequential(a["database"], matching_options=matching, pairing_options=pairing)
+        frac = _consecutive_pairs_verified(a["database"], a["names"], a["min_inliers"])
+        if used == "auto":
+            used = "sequential" if frac >= a["sequence_fraction"] else "exhaustive"
+            print(f"RADIANCE consecutive photos matched: {frac:.0%} -> {used}", file=sys.stderr, flush=True)
+    if used == "exhaustive":  # pairs already matched above are skipped by COLMAP
+        pycolmap.match_exhaustive(a["database"], matching_options=matching)
+    frac = _consecutive_pairs_verified(a["database"], a["names"], a["min_inliers"])
+    return {"matcher": used, "sequence_fraction": frac}
+
+
+def _sfm_map(a: dict) -> dict:
+    import pycolmap
+
+    opts = pycolmap.IncrementalPipelineOptions()
+    opts.mapper.init_min_tri_angle = a["init_min_tri_angle"]  # LLFF's 4 (default 16 fails on phone walks)
+    opts.multiple_models = True
+    opts.min_model_size = 3  # report small separate models by name instead of silently dropping them
+    opts.num_threads = a["num_threads"]
+    opts.random_seed = a["seed"]
+    opts.extract_colors = False
+    out = Path(a["out"])
+    out.mkdir(parents=True, exist_ok=True)
+    recs = pycolmap.incremental_mapping(a["database"], a["image_dir"], str(out), options=opts)
+    models = []
+    for k, rec in sorted(recs.items()):
+        names = sorted(im.name for im in rec.images.values() if im.has_pose)
+        models.append({"dir": str(out / str(k)), "names": names, "points": rec.num_points3D(),
+                       "reproj": float(rec.compute_mean_reprojection_error())})
+    return {"models": sorted(models, key=lambda m: -len(m["names"]))}
+
+
+def _sfm_undistort(a: dict) -> dict:
+    import pycolmap
+
+    pycolmap.undistort_images(a["out"], a["model"], a["image_dir"], num_threads=a["num_threads"])
+    return {}
+
+
+SFM_STAGES = {"features": _sfm_features, "match": _sfm_match, "map": _sfm_map, "undistort": _sfm_undistort}
+
+
+def _child_main(argv: list[str]) -> int:
+    """Entry of the SfM child: ``python -m radiance.colmap STAGE ARGS.json RESULT.json``."""
+    import json
+
+    stage, args_path, result_path = argv
+    result = SFM_STAGES[stage](json.loads(Path(args_path).read_text()))
+    Path(result_path).write_text(json.dumps(result))
+    return 0
+
+
+
+# ---------------------------------------------------------------- running the pipeline (user's process)
+
+@dataclass(frozen=True)
+class PosesOptions:
+    """Settings of ``run_poses``. max_size: longest side (px) SIFT sees; overlap: sequential window."""
+
+    matcher: str = "auto"  # auto | exhaustive | sequential
+    max_size: int = 1600
+    max_features: int = 8192
+    single_camera: bool = True
+    force: bool = False
+    overlap: int = 10
+    num_threads: int = -1
+    seed: int = 0
+
+
+@dataclass(frozen=True)
+class PosesResult:
+    """What ``run_poses`` made. names: registered photos (sorted); bounds: (N, 2) near/far, world units;
+    jumps_deg: (N-1,) rotation between consecutive registered photos; stage_seconds: (stage, s) pairs."""
+
+    scene: Path
+    found: int
+    ignored: tuple[str, ...]
+    skipped: tuple[tuple[str, str], ...]
+    names: tuple[str, ...]
+    unregistered: tuple[str, ...]
+    other_models: tuple[tuple[str, ...], ...]
+    matcher: str
+    n_points: int
+    reproj_px: float
+    bounds: np.ndarray
+    jumps_deg: np.ndarray
+    stage_seconds: tuple[tuple[str, float], ...]
+    in_place: bool = False  # photos were SCENE/images itself (scripts/imgs2poses.py): left untouched
+    sequence_fraction: float = 0.0  # share of consecutive photos (by name) that matched each other
+
+    @property
+    def is_sequence(self) -> bool:
+        """Whether the photos behave like frames of a walk or video (consecutive ones overlap)."""
+        return self.sequence_fraction >= SEQUENCE_FRACTION
+
+    def folds(self) -> list[tuple[str, str, float]]:
+        """(photo, next photo, degrees) for every consecutive turn above FOLD_DEG."""
+        return [(self.names[i], self.names[i + 1], float(d)) for i, d in enumerate(self.jumps_deg)
+                if d > FOLD_DEG]
+
+
+PROGRESS = {  # glog line -> (done, total) for each stage's progress bar
+    "features": re.compile(r"Processed file \[(\d+)/(\d+)\]"),
+    "match": re.compile(r"Processing (?:image|block) \[(\d+)/(\d+)"),
+    "map": re.compile(r"Registering image #\d+ \(num_reg_frames=(\d+)\)"),
+    "undistort": re.compile(r"Undistorting image \[(\d+)/(\d+)\]"),
+}
+LABELS = {"features": "features", "match": "matching", "map": "mapping", "undistort": "undistortion"}
+
+
+def _run_child(stage: str, args: dict, work: Path, total: int) -> dict:
+    """Run one SfM stage in a child process; glog goes to work/log.txt, a progress bar to the terminal."""
+    import json
+    import subprocess
+
+    from tqdm import tqdm
+
+    args_path, result_path = work / f"{stage}.args.json", work / f"{stage}.result.json"
+    args_path.write_text(json.dumps(args))
+    result_path.unlink(missing_ok=True)
+    log_path = work / "log.txt"
+    cmd = [sys.executable, "-m", "radiance.colmap", stage, str(args_path), str(result_path)]
+    tail: list[str] = []
+    with open(log_path, "a") as log, tqdm(total=total, desc=f"{LABELS[stage]:12s}", unit="img",
+                                          leave=True, dynamic_ncols=True) as bar:
+        log.write(f"==== {stage}\n")
+        proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+        for line in proc.stdout:
+            log.write(line)
+            tail = (tail + [line.rstrip()])[-5:]
+            m = PROGRESS[stage].search(line)
+            if m:
+                if stage == "map":  # the mapper may restart (several models): show the most registered
+                    bar.n = max(bar.n, min(int(m.group(1)), total))
+                else:
+                    bar.total = int(m.group(2)) if stage != "match" else bar.total
+                    bar.n = int(m.group(1)) if stage != "match" else min(int(m.group(1)), bar.total)
+                bar.refresh()
+            elif line.startswith("RADIANCE "):
+                bar.write(line[len("RADIANCE "):].rstrip())
+        rc = proc.wait()
+        if rc != 0 or not result_path.exists():
+            last = re.sub(r"^[IWEF]\d+ [\d:.]+ +\d+ \S+\] ", "", tail[-1]) if tail else ""
+            raise InputError(f"COLMAP's {LABELS[stage]} stage failed (exit code {rc}: {last[:160]}); "
+                             f"full log in {log_path}")
+        result = json.loads(result_path.read_text())
+        bar.n = len(result["models"][0]["names"]) if stage == "map" and result["models"] else \
+            bar.n if stage == "map" else bar.total
+        bar.refresh()
+    return result
+
+
+class _Stages:
+    """Stage bookkeeping in work/stages.json: a stage is reused when its fingerprint is unchanged."""
+
+    def __init__(self, work: Path):
+        import json
+
+        self.path = work / "stages.json"
+        self.done = json.loads(self.path.read_text()) if self.path.exists() else {}
+
+    def key(self, *parts) -> str:
+        import hashlib
+        import json
+
+        return hashlib.sha1(json.dumps(parts, sort_keys=True, default=str).encode()).hexdigest()
+
+    def finished(self, stage: str, key: str) -> dict | None:
+        entry = self.done.get(stage)
+        return entry["result"] if entry and entry["key"] == key else None
+
+    def mark(self, stage: str, key: str, result: dict) -> None:
+        import json
+
+        self.done[stage] = {"key": key, "result": result}
+        self.path.write_text(json.dumps(self.done, indent=1))
+
+
+
+def _say(msg: str) -> None:
+    print(msg, file=sys.stderr, flush=True)
+
+
+def _prepare(photos_dir: Path, scene: Path, opts: PosesOptions):
+    """Checks that need no work (folder, count, output writable), then decodes every photo."""
+    from tqdm import tqdm
+
+    files, ignored = list_photo_files(photos_dir)
+    check_writable(scene)
+    in_place = photos_dir.resolve() == (scene / "images").resolve()
+    ours = (scene / "colmap" / "stages.json").is_file()
+    if not in_place and not ours and (scene / "images").exists():
+        raise InputError(f"{scene / 'images'} already exists and radiance poses did not write it; pick another "
+                         f"--out, or pass {scene / 'images'} as PHOTOS to pose those photos in place")
+    photos, skipped = [], []
+    for f in tqdm(files, desc=f"{'reading':12s}", unit="img", dynamic_ncols=True):
+        try:
+            photos.append(open_photo(f))
+        except (OSError, SyntaxError, ValueError) as exc:  # PIL: truncated/corrupt files
+            skipped.append((f.name, str(exc).split("\n")[0] or type(exc).__name__))
+    for name, why in skipped:
+        _say(f"skipping {photos_dir / name}: unreadable ({why})")
+    if len(photos) < MIN_PHOTOS:
+        raise InputError(f"{photos_dir} has only {len(photos)} readable photos; structure-from-motion needs "
+                         f"at least {MIN_PHOTOS}")
+    check_sizes(photos, opts.single_camera)
+    if in_place and any(p.orientation != 1 for p in photos):
+        odd = next(p.name for p in photos if p.orientation != 1)
+        raise InputError(f"{photos_dir / odd} is EXIF-rotated, so images/ cannot be used in place; "
+                         f"run `radiance poses PHOTOS --out SCENE` on a separate photos folder")
+    return photos, ignored, skipped, in_place
+
+
+def _clear_outputs(scene: Path, in_place: bool) -> None:
+    import shutil
+
+    for sub in ["colmap", "sparse"] + [f"images_{f}" for f in DOWNSCALES] + ([] if in_place else ["images"]):
+        if (scene / sub).is_dir():
+            shutil.rmtree(scene / sub)
+    for f in ("poses_bounds.npy", "transforms.json"):
+        (scene / f).unlink(missing_ok=True)
+
+
+def _timed(times: list, stage: str, fn):
+    import time
+
+    t = time.perf_counter()
+    out = fn()
+    times.append((stage, time.perf_counter() - t))
+    return out
+
+
+def run_poses(photos_dir, scene, opts: PosesOptions = PosesOptions()) -> PosesResult:
+    """Photos -> COLMAP model -> an LLFF / transforms.json / COLMAP dataset folder ``scene``.
+
+    Writes scene/sparse/0/*.bin (PINHOLE), scene/images/ (undistorted, registered photos only),
+    scene/images_{2,4,8}/ (PNG), scene/poses_bounds.npy (LLFF, rows by name) and scene/transforms.json;
+    COLMAP's database, log and intermediate models live in scene/colmap/. Finished stages are reused
+    when nothing they depend on changed; ``opts.force`` starts over. Raises InputError on bad input
+    (before any work where it can be told up front) and when too few photos register.
+    """
+    import shutil
+
+    photos_dir, scene = Path(photos_dir), Path(scene)
+    if opts.matcher not in ("auto", "exhaustive", "sequential"):
+        raise InputError(f"unknown matcher {opts.matcher!r}; use auto, exhaustive or sequential")
+    times: list[tuple[str, float]] = []
+    photos, ignored, skipped, in_place = _timed(times, "read", lambda: _prepare(photos_dir, scene, opts))
+    if opts.force:
+        _clear_outputs(scene, in_place)
+    work = scene / "colmap"
+    (work / "input").mkdir(parents=True, exist_ok=True)
+    stages = _Stages(work)
+    names = [p.name for p in photos]
+    if in_place:
+        image_dir = photos_dir
+    else:
+        image_dir = work / "input"
+        for p in photos:
+            stage_working_copy(p, image_dir / p.name)
+    camera_model = "SIMPLE_PINHOLE" if in_place else "SIMPLE_RADIAL"
+    common = {"database": str(work / "database.db"), "image_dir": str(image_dir), "names": names,
+              "num_threads": opts.num_threads}
+    key = stages.key([(p.name, p.size, p.orientation, p.path.stat().st_size, p.path.stat().st_mtime_ns)
+                      for p in photos], camera_model, opts.single_camera, opts.max_size, opts.max_features)
+    if stages.finished("features", key) is None:
+        for f in ("database.db", "database.db-wal", "database.db-shm"):
+            (work / f).unlink(missing_ok=True)
+        res = _timed(times, "features", lambda: _run_child("features", {
+            **common, "max_size": opts.max_size, "max_features": opts.max_features,
+            "camera_model": camera_model, "single_camera": opts.single_camera}, work, len(names)))
+        stages.mark("features", key, res)
+        stages.done.pop("match", None)
+    key = stages.key(key, opts.matcher, opts.overlap)
+    matched = stages.finished("match", key)
+    if matched is None:
+        matched = _timed(times, "match", lambda: _run_child("match", {
+            **common, "matcher": opts.matcher, "overlap": opts.overlap, "min_inliers": 15,
+            "sequence_fraction": SEQUENCE_FRACTION}, work, len(names)))
+        stages.mark("match", key, matched)
+    key = stages.key(key, opts.seed, "init_min_tri_angle=4")
+    mapped = stages.finished("map", key)
+    if mapped is None:
+        shutil.rmtree(work / "sparse", ignore_errors=True)
+        mapped = _timed(times, "map", lambda: _run_child("map", {
+            **common, "out": str(work / "sparse"), "init_min_tri_angle": 4.0, "seed": opts.seed},
+            work, len(names)))
+        stages.mark("map", key, mapped)
+    models = mapped["models"]
+    best = models[0] if models else {"names": [], "points": 0, "reproj": float("nan"), "dir": ""}
+    registered = best["names"]
+    unregistered = [n for n in names if n not in set(registered)]
+    _check_registered(photos_dir, names, registered, work / "log.txt")
+    key = stages.key(key, "undistort")
+    if stages.finished("undistort", key) is None or not (scene / "sparse" / "0" / "images.bin").exists():
+        _timed(times, "undistort", lambda: _undistort(best["dir"], image_dir, scene, work, in_place,
+                                                     common["num_threads"], len(registered)))
+        stages.mark("undistort", key, {})
+    model = load_sparse_model(scene / "sparse" / "0")
+    rows = _timed(times, "write", lambda: _write_outputs(scene, model, in_place))
+    others = [tuple(m["names"]) for m in models[1:]]
+    return PosesResult(scene, len(photos) + len(skipped), tuple(ignored), tuple(skipped), tuple(model.names),
+                       tuple(unregistered), tuple(others), matched["matcher"], int(len(model.points)),
+                       float(best["reproj"]), rows[:, 15:17].copy(), consecutive_rotation_jumps(model.cameras),
+                       tuple(times), in_place, float(matched.get("sequence_fraction", 0.0)))
+
+
+def _check_registered(photos_dir: Path, names: list[str], registered: list[str], log: Path) -> None:
+    """Stop with one line when too few photos registered: under 60% of them, or under MIN_PHOTOS."""
+    need = max(MIN_PHOTOS, int(np.ceil(MIN_REGISTERED_FRACTION * len(names))))
+    if len(registered) >= need:
+        return
+    failed = [n for n in names if n not in set(registered)]
+    shown = ", ".join(failed[:8]) + (f" and {len(failed) - 8} more" if len(failed) > 8 else "")
+    raise InputError(f"only {len(registered)} of {len(names)} photos in {photos_dir} could be placed (need "
+                     f"{need}); not placed: {shown}. Usual causes: blur, too little overlap between "
+                     f"neighbouring photos, a plain or shiny background, moving objects (COLMAP log: {log})")
+
+
+def _undistort(model_dir: str, image_dir: Path, scene: Path, work: Path, in_place: bool,
+               num_threads: int, n: int) -> None:
+    """Undistort the chosen model to PINHOLE into scene/images and scene/sparse/0 (registered only)."""
+    import shutil
+
+    sparse0 = scene / "sparse" / "0"
+    shutil.rmtree(scene / "sparse", ignore_errors=True)
+    sparse0.mkdir(parents=True)
+    if in_place:  # SIMPLE_PINHOLE model of the photos as they are: nothing to undistort
+        for f in ("cameras.bin", "images.bin", "points3D.bin"):
+            shutil.copyfile(Path(model_dir) / f, sparse0 / f)
+        return
+    out = work / "undistorted"
+    shutil.rmtree(out, ignore_errors=True)
+    _run_child("undistort", {"out": str(out), "model": model_dir, "image_dir": str(image_dir),
+                             "num_threads": num_threads}, work, n)
+    for f in (out / "sparse").iterdir():
+        shutil.move(str(f), sparse0 / f.name)
+    shutil.rmtree(scene / "images", ignore_errors=True)
+    shutil.move(str(out / "images"), scene / "images")
+    shutil.rmtree(out)
+
+
+def _write_outputs(scene: Path, model: SparseModel, in_place: bool) -> np.ndarray:
+    """images_{2,4,8}, poses_bounds.npy and transforms.json from scene/sparse/0; returns the LLFF rows."""
+    import json
+    import shutil
+
+    rows = llff_poses_bounds(model)
+    for f in DOWNSCALES:
+        shutil.rmtree(scene / f"images_{f}", ignore_errors=True)
+        (scene / f"images_{f}").mkdir()
+    for name in model.names:  # PNG like LLFF's `mogrify -format png`; level 3 encodes fastest here
+        with PIL.Image.open(scene / "images" / name) as im:
+            im = im.convert("RGB")
+            for f in DOWNSCALES:
+                im.resize((im.width // f, im.height // f), PIL.Image.LANCZOS).save(
+                    scene / f"images_{f}" / (Path(name).stem + ".png"), compress_level=3)
+    np.save(scene / "poses_bounds.npy", rows)
+    from radiance.camera import to_transforms
+
+    meta = to_transforms(model.cameras, [f"images/{n}" for n in model.names])
+    (scene / "transforms.json").write_text(json.dumps(meta, indent=1))
+    return rows
+
+
+def format_summary(r: PosesResult) -> str:
+    """The multi-line summary ``radiance poses`` prints."""
+    lines = [f"photos found:   {r.found}" + (f" (+{len(r.ignored)} non-image files ignored)" if r.ignored else ""),
+             f"registered:     {len(r.names)} of {r.found - len(r.skipped)} readable ({r.matcher} matching)",
+             f"3D points:      {r.n_points}, mean reprojection error {r.reproj_px:.2f} px",
+             f"bounds:         near {r.bounds[:, 0].min():.3g} .. far {r.bounds[:, 1].max():.3g} (world units)",
+             f"largest turn between consecutive photos: {r.jumps_deg.max() if len(r.jumps_deg) else 0:.1f} deg"]
+    if r.skipped:
+        lines.append("unreadable, skipped: " + ", ".join(n for n, _ in r.skipped))
+    if r.unregistered:
+        lines.append("not placed (left out of images/ and poses): " + ", ".join(r.unregistered))
+        if r.in_place:
+            lines.append("note: images/ is the input folder and keeps the photos not placed; images_2/4/8, "
+                         "poses_bounds.npy and transforms.json leave them out")
+    for k, others in enumerate(r.other_models):
+        lines.append(f"separate model {k + 1} (dropped, only the largest is kept): " + ", ".join(others))
+    for a, b, d in (r.folds() if r.is_sequence else []):  # unordered sets may turn anywhere
+        lines.append(f"warning: {a} -> {b} turns {d:.0f} deg, but consecutive frames overlap: the model is "
+                     f"probably folded (a symmetric scene)" + ("" if r.matcher == "sequential" else
+                                                               "; try --matcher sequential"))
+    if len(r.names) < FEW_PHOTOS_WARNING:
+        lines.append(f"warning: only {len(r.names)} photos placed; radiance fields usually need 20 or more")
+    lines.append("stage times:    " + ", ".join(f"{s} {t:.1f} s" for s, t in r.stage_seconds))
+    lines.append(f"dataset written to {r.scene}")
+    return "\n".join(lines)
+
+
+if __name__ == "__main__":
+    sys.exit(_child_main(sys.argv[1:]))

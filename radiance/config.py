@@ -1,0 +1,109 @@
+"""RunConfig: every setting of a fit, as plain dataclasses (two levels deep), saved as JSON with each run."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+from dataclasses import dataclass
+from pathlib import Path
+
+
+@dataclass
+class FieldConfig:
+    """Voxel grid + MLP decoder (DVGO-style).
+
+    grid_res: voxels along the box's longest axis at the end of training (cubic voxels).
+    grid_res_start: the same at the start; the grid doubles in steps up to grid_res (coarse to fine).
+    features: channels of the feature grid; hidden/layers: width and count of the decoder's hidden layers.
+    view_freqs: positional-encoding frequencies of the viewing direction fed to the decoder.
+    alpha_init: opacity of one sample step in an untrained grid (sets the softplus shift; small = empty).
+    """
+
+    grid_res: int = 160
+    grid_res_start: int = 64
+    features: int = 12
+    hidden: int = 64
+    layers: int = 2
+    view_freqs: int = 4
+    alpha_init: float = 1e-4
+
+
+@dataclass
+class FitConfig:
+    """Optimisation schedule. Epoch = one shuffled pass over every training ray.
+
+    upsample_epochs: epochs (fractions allowed) after which the grid doubles, until grid_res.
+    step_ratio: ray-march step in voxels of the current grid.
+    weight_threshold: samples whose compositing weight is below this skip the colour MLP.
+    occupancy_threshold: a cell is empty when its (dilated) per-step opacity is below this.
+    occupancy_every: steps between occupancy-grid refreshes; occupancy_start: epochs before the first.
+    """
+
+    epochs: int = 20
+    batch_rays: int = 16384
+    lr_grid: float = 0.1
+    lr_mlp: float = 1e-3
+    lr_decay: float = 0.1
+    tv_weight: float = 0.0
+    upsample_epochs: tuple[float, ...] = (0.25, 0.5)
+    step_ratio: float = 0.5
+    weight_threshold: float = 1e-4
+    occupancy_threshold: float = 1e-3
+    occupancy_every: int = 16
+    occupancy_start: float = 0.1
+    background: str = "auto"
+    seed: int = 0
+
+
+@dataclass
+class RenderConfig:
+    """Evaluation and orbit rendering."""
+
+    chunk_rays: int = 32768
+    orbit: bool = True
+    orbit_frames: int = 120
+    orbit_res: int = 0
+
+
+@dataclass
+class RunConfig:
+    """A whole run: data, device, field, fit and render settings."""
+
+    data: str = ""
+    device: str = "cpu"
+    model: str = "grid"
+    downscale: int = 1
+    holdout_every: int | None = None
+    field: FieldConfig = dataclasses.field(default_factory=FieldConfig)
+    fit: FitConfig = dataclasses.field(default_factory=FitConfig)
+    render: RenderConfig = dataclasses.field(default_factory=RenderConfig)
+
+    @staticmethod
+    def default() -> RunConfig:
+        return RunConfig()
+
+    @staticmethod
+    def tiny() -> RunConfig:
+        """Seconds-long fits of 32x32 scenes, for tests."""
+        return RunConfig(field=FieldConfig(grid_res=48, grid_res_start=24, features=6, hidden=32),
+                         fit=FitConfig(epochs=4, batch_rays=2048, upsample_epochs=(1.0,), occupancy_start=1.0,
+                                       occupancy_every=4),
+                         render=RenderConfig(chunk_rays=8192, orbit_frames=8))
+
+    def to_json(self) -> str:
+        return json.dumps(dataclasses.asdict(self), indent=2)
+
+    @staticmethod
+    def from_json(text: str) -> RunConfig:
+        raw = json.loads(text)
+        parts = {"field": FieldConfig, "fit": FitConfig, "render": RenderConfig}
+        kwargs = {k: v for k, v in raw.items() if k not in parts}
+        for key, cls in parts.items():
+            values = dict(raw.get(key, {}))
+            if key == "fit" and "upsample_epochs" in values:
+                values["upsample_epochs"] = tuple(values["upsample_epochs"])
+            kwargs[key] = cls(**values)
+        return RunConfig(**kwargs)
+
+    def save(self, path: Path) -> None:
+        Path(path).write_text(self.to_json())

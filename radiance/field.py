@@ -1,0 +1,224 @@
+"""VoxelField: density and feature voxel grids over the scene box, decoded by a small MLP.
+
+Grids are tensors (Z, Y, X, C) with values at cell centres, looked up trilinearly by points in the unit
+cube of the box (Dr.Jit texture convention). Density is activated after interpolation,
+sigma = softplus(raw + shift) * density_scale (1 / world unit), as in DVGO: interpolating the raw value
+and then activating gives sharp surfaces inside a cell. ``shift`` makes an untrained grid almost empty
+(opacity ``alpha_init`` per march step). Colour = sigmoid(MLP(features, PE(view direction))).
+The optimizer owns the parameters; ``load`` hands them to the field before each render.
+"""
+
+from __future__ import annotations
+
+import math
+
+import drjit as dr
+import drjit.nn as nn
+import mitsuba as mi
+import numpy as np
+from scipy.ndimage import maximum_filter
+
+from radiance.config import FieldConfig
+from radiance.render import RayOutput, composite_weights, march, ray_sum, sigmoid, softplus
+
+MLP_KEY = "mlp.weights"
+
+
+def grid_shape(box_min, box_max, res: int) -> tuple[int, int, int]:
+    """(Z, Y, X) cell counts of cubic voxels with ``res`` cells along the box's longest axis."""
+    extent = np.asarray(box_max, dtype=np.float64) - np.asarray(box_min, dtype=np.float64)
+    dims = np.maximum(np.round(extent / extent.max() * res), 2).astype(int)
+    return int(dims[2]), int(dims[1]), int(dims[0])
+
+
+def encode_direction(d: mi.Array3f, freqs: int) -> list[mi.Float]:
+    """NeRF positional encoding of unit directions: [d, sin(2^k d), cos(2^k d)] for k < freqs."""
+    out = [d.x, d.y, d.z]
+    for k in range(freqs):
+        s = 2.0 ** k
+        for c in (d.x, d.y, d.z):
+            out += [dr.sin(s * c), dr.cos(s * c)]
+    return out
+
+
+def resample(tensor: mi.TensorXf, shape: tuple[int, int, int]) -> mi.TensorXf:
+    """Trilinear resampling of a (Z, Y, X, C) grid to ``shape`` (cell-centre aligned)."""
+    channels = tensor.shape[3]
+    tex = mi.Texture3f(tensor, use_accel=False)
+    z, y, x = [(np.arange(n) + 0.5) / n for n in shape]
+    zz, yy, xx = np.meshgrid(z, y, x, indexing="ij")
+    p = mi.Point3f(xx.ravel().astype(np.float32), yy.ravel().astype(np.float32), zz.ravel().astype(np.float32))
+    values = tex.eval(p)
+    flat = np.stack([np.asarray(v) for v in values], axis=-1)
+    return mi.TensorXf(flat.reshape(*shape, channels).astype(np.float32))
+
+
+class VoxelField:
+    """Density grid (1 channel) + feature grid (C channels) + MLP colour decoder over a world box.
+
+    box_min, box_max: (3,) world-space corners of the modelled region.
+    """
+
+    def __init__(self, cfg: FieldConfig, box_min, box_max, seed: int = 0, step_ratio: float = 0.5,
+                 weight_threshold: float = 1e-4):
+        self.cfg = cfg
+        self.step_ratio = step_ratio  # march step, in voxels of the current grid
+        self.weight_threshold = weight_threshold  # samples below it skip the colour MLP
+        self.box_min = np.asarray(box_min, dtype=np.float64)
+        self.box_max = np.asarray(box_max, dtype=np.float64)
+        extent = float((self.box_max - self.box_min).max())
+        self.density_scale = cfg.grid_res / extent  # sigma unit: per final voxel
+        ref_step = 0.5 * extent / cfg.grid_res
+        # softplus(shift) * density_scale * ref_step = -log(1 - alpha_init)
+        self.shift = math.log(math.expm1(-math.log(1 - cfg.alpha_init) / (self.density_scale * ref_step)))
+        self.res = cfg.grid_res_start
+        net = nn.Sequential(*[m for _ in range(cfg.layers) for m in (nn.Linear(-1, cfg.hidden), nn.ReLU())],
+                            nn.Linear(-1, 3), prefix="mlp")
+        net = net.alloc(mi.TensorXf, cfg.features + 3 + 6 * cfg.view_freqs, rng=dr.rng(seed=seed))
+        self.net = nn.pack(net, layout="training")  # cooperative vectors: one fused kernel per pass
+        shape = self.shape
+        self.density_tex = mi.Texture3f(dr.zeros(mi.TensorXf, (*shape, 1)), use_accel=False)
+        self.feature_tex = mi.Texture3f(dr.zeros(mi.TensorXf, (*shape, cfg.features)), use_accel=False)
+        self.occupancy = np.ones(shape, dtype=bool)
+        self._occ_array = mi.Bool(self.occupancy.ravel())
+
+    @property
+    def shape(self) -> tuple[int, int, int]:
+        return grid_shape(self.box_min, self.box_max, self.res)
+
+    @property
+    def center(self) -> np.ndarray:
+        """(3,) world-space centre of the box."""
+        return 0.5 * (self.box_min + self.box_max)
+
+    @property
+    def step(self) -> float:
+        """March step (world units) at the current resolution, before step_ratio."""
+        return float((self.box_max - self.box_min).max()) / self.res
+
+    def initial_params(self) -> dict:
+        """Parameters for the optimizer: density (Z, Y, X, 1), features (Z, Y, X, C), MLP weights."""
+        return {"density": self.density_tex.tensor(), "features": self.feature_tex.tensor(),
+                MLP_KEY: self.net[MLP_KEY]}
+
+    def load(self, params) -> None:
+        """Take the current parameter values (from the optimizer) for the next render."""
+        self.density_tex.set_tensor(params["density"])
+        self.feature_tex.set_tensor(params["features"])
+        self.net[MLP_KEY] = params[MLP_KEY]
+
+    def upsampled(self, params, res: int) -> dict:
+        """New density/feature tensors resampled to ``res`` cells on the longest axis (also sets self.res)."""
+        self.res = res
+        shape = self.shape
+        out = {"density": resample(params["density"], shape), "features": resample(params["features"], shape)}
+        self.occupancy = np.ones(shape, dtype=bool)
+        self._occ_array = mi.Bool(self.occupancy.ravel())
+        return out
+
+    # ------------------------------------------------------------ lookups
+    def unit(self, p: mi.Point3f) -> mi.Point3f:
+        """World points -> the box's unit cube."""
+        return (p - mi.Point3f(self.box_min)) / mi.Point3f(self.box_max - self.box_min)
+
+    def occupied(self, p: mi.Point3f) -> mi.Bool:
+        """Occupancy-grid test of world points (nearest cell)."""
+        z, y, x = self.shape
+        u = self.unit(p)
+        ix = mi.UInt32(dr.clip(mi.Int32(u.x * x), 0, x - 1))
+        iy = mi.UInt32(dr.clip(mi.Int32(u.y * y), 0, y - 1))
+        iz = mi.UInt32(dr.clip(mi.Int32(u.z * z), 0, z - 1))
+        return dr.gather(mi.Bool, self._occ_array, (iz * y + iy) * x + ix)
+
+    def sigma(self, p: mi.Point3f) -> mi.Float:
+        """Density (1 / world unit) at world points."""
+        raw = self.density_tex.eval(self.unit(p))[0]
+        return softplus(raw + self.shift) * self.density_scale
+
+    def color(self, p: mi.Point3f, d: mi.Array3f) -> mi.Array3f:
+        """Colour (sRGB-encoded, [0, 1]) at world points seen along unit directions d."""
+        feats = self.feature_tex.eval(self.unit(p))
+        out = list(self.net(nn.CoopVec(*feats, *encode_direction(d, self.cfg.view_freqs))))
+        return sigmoid(mi.Array3f(out[0], out[1], out[2]))
+
+    # ------------------------------------------------------------ occupancy
+    def update_occupancy(self, params, threshold: float) -> float:
+        """Refresh the occupancy grid from the density grid's values at cell centres.
+
+        A cell is occupied when the per-step opacity in it or a neighbour (3x3x3 max filter: trilinear
+        lookups reach one cell out) reaches ``threshold``. Returns the occupied fraction.
+        """
+        step = self.step * self.step_ratio
+        x = np.asarray(params["density"])[..., 0] + self.shift
+        sigma = (np.maximum(x, 0) + np.log1p(np.exp(-np.abs(x)))) * self.density_scale
+        alpha = 1.0 - np.exp(-sigma * step)
+        self.occupancy = maximum_filter(alpha, size=3, mode="nearest") >= threshold
+        if not self.occupancy.any():  # an untrained (empty) grid: keep marching everywhere
+            self.occupancy[:] = True
+        self._occ_array = mi.Bool(self.occupancy.ravel())
+        return float(self.occupancy.mean())
+
+    # ------------------------------------------------------------ rendering
+    def render(self, origins: mi.Array3f, dirs: mi.Array3f, jitter: mi.Float, background: mi.Array3f) -> RayOutput:
+        """Render n_rays rays: march the occupied cells, composite, decode colour where it matters.
+
+        background: Array3f of width 1 (or n_rays), the colour behind the box.
+        """
+        n_rays = dr.width(origins)
+        step = self.step * self.step_ratio
+        diag = float(np.linalg.norm(self.box_max - self.box_min))
+        max_samples = int(math.ceil(diag / step)) + 1
+        s = march(origins, dirs, self.box_min, self.box_max, step, max_samples, jitter, self.occupied)
+        n_density = dr.width(s.ray)
+        if n_density == 0:
+            zero = dr.zeros(mi.Float, n_rays)
+            return RayOutput(rgb=mi.Array3f(background) + mi.Array3f(zero), opacity=zero, depth=zero,
+                             n_density=0, n_color=0)
+        d = dr.gather(mi.Array3f, dirs, s.ray)
+        p = dr.gather(mi.Array3f, origins, s.ray) + s.t * d
+        w = composite_weights(s.ray, self.sigma(p) * step, n_rays)
+        opacity = ray_sum(w, s.ray, n_rays)
+        depth = ray_sum(w * s.t, s.ray, n_rays)
+        # Only samples that contribute get the MLP (the costly part): compact them.
+        sel = dr.compress(dr.detach(w) > self.weight_threshold)
+        n_color = dr.width(sel)
+        rgb = dr.zeros(mi.Array3f, n_rays)
+        if n_color:
+            ray_c = dr.gather(mi.UInt32, s.ray, sel)
+            c = self.color(dr.gather(mi.Array3f, p, sel), dr.gather(mi.Array3f, d, sel))
+            rgb = ray_sum(dr.gather(mi.Float, w, sel) * c, ray_c, n_rays)
+        rgb = rgb + (1.0 - opacity) * background
+        return RayOutput(rgb=rgb, opacity=opacity, depth=depth, n_density=n_density, n_color=n_color)
+
+    def tv_loss(self, params) -> mi.Float:
+        """Mean squared difference between neighbouring cells of the density grid (total variation)."""
+        z, y, x = self.shape
+        flat = params["density"].array
+        idx = dr.arange(mi.UInt32, z * y * x)
+        ix, iy, iz = idx % x, (idx // x) % y, idx // (x * y)
+        total = mi.Float(0.0)
+        for offset, inside in ((1, ix + 1 < x), (x, iy + 1 < y), (x * y, iz + 1 < z)):
+            diff = dr.gather(mi.Float, flat, idx + offset, inside) - flat
+            total += dr.sum(dr.select(inside, dr.square(diff), 0.0))
+        return total / (3 * z * y * x)
+
+    # ------------------------------------------------------------ checkpoints
+    def state(self, params) -> dict[str, np.ndarray]:
+        """Plain arrays that rebuild this field (for npz checkpoints)."""
+        return {"density": np.asarray(params["density"]), "features": np.asarray(params["features"]),
+                "mlp": np.asarray(params[MLP_KEY]), "res": np.array(self.res),
+                "occupancy": self.occupancy}
+
+    def params_from_state(self, state: dict) -> dict:
+        """Parameters (for the optimizer) from ``state``'s arrays; also restores res and occupancy."""
+        self.res = int(state["res"])
+        if tuple(state["density"].shape[:3]) != self.shape:
+            raise ValueError(f"density grid {state['density'].shape} does not match resolution {self.res}")
+        self.occupancy = np.asarray(state["occupancy"], dtype=bool)
+        self._occ_array = mi.Bool(self.occupancy.ravel())
+        current = self.net[MLP_KEY]
+        weights = type(current)(state["mlp"].astype(np.float32))
+        if dr.width(weights) != dr.width(current):
+            raise ValueError(f"MLP has {dr.width(weights)} weights, the config needs {dr.width(current)}")
+        return {"density": mi.TensorXf(state["density"].astype(np.float32)),
+                "features": mi.TensorXf(state["features"].astype(np.float32)), MLP_KEY: weights}

@@ -1,0 +1,341 @@
+"""fit(dataset, cfg, run_dir) -> FitResult: epochs of shuffled training rays, held-out metrics, checkpoints.
+
+Run folder: config.json (every setting), metrics.json / metrics.csv (one record per epoch),
+ckpt/epoch_NNN.npz (plain arrays: field, optimizer moments, step; written to a temporary name and
+renamed, so a kill never leaves a half-written one). ``resume=True`` continues from the newest.
+Each step is one evaluation: render, loss, backward, Adam. Values that change per step (batch offset,
+jitter seed, learning rates) are opaque so the steady state compiles no new kernels.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+import os
+import time
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import drjit as dr
+import mitsuba as mi
+import numpy as np
+from drjit.opt import Adam
+from tqdm import tqdm
+
+from radiance.config import RunConfig
+from radiance.dataset import Dataset
+from radiance.errors import InputError
+from radiance.evaluate import psnr, ssim
+from radiance.field import MLP_KEY, VoxelField
+from radiance.render import camera_rays, render_image, sigmoid, to_rays
+
+GRID_KEYS = ("density", "features")
+
+
+@dataclass(frozen=True)
+class Metrics:
+    """Held-out quality after one epoch. psnr in dB; elapsed_s: training time so far (no evaluation)."""
+
+    epoch: int
+    psnr: float
+    ssim: float
+    loss: float
+    elapsed_s: float
+    rays_per_s: float
+    samples_per_s: float
+    grid_res: int
+
+
+@dataclass(frozen=True)
+class FitResult:
+    """A finished (or extended) fit: its folder and per-epoch metrics."""
+
+    run_dir: Path
+    metrics: tuple[Metrics, ...]
+
+
+@dataclass
+class TrainRays:
+    """Every training pixel as a ray: origins, unit directions (Array3f, world) and target colours."""
+
+    origins: mi.Array3f
+    dirs: mi.Array3f
+    rgb: mi.Array3f
+    count: int
+
+
+def training_rays(dataset: Dataset) -> TrainRays:
+    """All rays of the training split, in image-then-row-major order."""
+    os_, ds_ = zip(*(camera_rays(dataset.cameras[i]) for i in dataset.train))
+    o, d = to_rays(np.concatenate(os_), np.concatenate(ds_))
+    rgb = dataset.images[dataset.train].reshape(-1, 3)
+    return TrainRays(o, d, mi.Array3f(np.ascontiguousarray(rgb.T, dtype=np.float32)), len(rgb))
+
+
+def scene_box(dataset: Dataset) -> tuple[np.ndarray, np.ndarray]:
+    """World box to model: the dataset's bbox, else a cube around where the cameras look.
+
+    Without a bbox the centre is the least-squares point nearest every optical axis and the half-size
+    half the median camera distance to it (a capture all around an object).
+    """
+    if dataset.bbox is not None:
+        return np.asarray(dataset.bbox[0], float), np.asarray(dataset.bbox[1], float)
+    centers = np.stack([c.center for c in dataset.cameras])
+    axes = np.stack([c.world_from_cam[:3, 2] for c in dataset.cameras])
+    proj = np.eye(3)[None] - axes[:, :, None] * axes[:, None, :]
+    center = np.linalg.solve(proj.sum(0), np.einsum("nij,nj->i", proj, centers))
+    half = 0.5 * float(np.median(np.linalg.norm(centers - center, axis=1)))
+    return center - half, center + half
+
+
+def resolve_background(cfg: RunConfig, dataset: Dataset) -> str | tuple[float, float, float]:
+    """'learned' or a fixed sRGB colour, from cfg.fit.background ('auto' takes the dataset's own)."""
+    named = {"white": (1.0, 1.0, 1.0), "black": (0.0, 0.0, 0.0)}
+    choice = cfg.fit.background
+    if choice == "auto":
+        own = getattr(dataset, "background", None)
+        return tuple(float(c) for c in own) if own is not None else "learned"
+    if choice == "learned":
+        return "learned"
+    if choice not in named:
+        raise InputError(f"unknown background {choice!r}; use auto, white, black or learned")
+    return named[choice]
+
+
+def background_color(opt: Adam, fixed) -> mi.Array3f:
+    """Array3f (width 1) background: fixed colour, or sigmoid of the learned logits in ``opt``."""
+    if fixed != "learned":
+        return mi.Array3f(*fixed)
+    logits = opt["background"]
+    return sigmoid(mi.Array3f(*(dr.gather(mi.Float, logits, i) for i in range(3))))
+
+
+def resolution_schedule(cfg: RunConfig, steps_per_epoch: int) -> dict[int, int]:
+    """Step -> grid resolution to switch to: geometric steps from grid_res_start to grid_res."""
+    f = cfg.field
+    events = sorted(cfg.fit.upsample_epochs)
+    out = {}
+    for i, epoch in enumerate(events, start=1):
+        res = round(f.grid_res_start * (f.grid_res / f.grid_res_start) ** (i / len(events)))
+        out[max(1, round(epoch * steps_per_epoch))] = res
+    return out
+
+
+def make_optimizer(cfg: RunConfig, params: dict, background) -> Adam:
+    opt = Adam(lr=cfg.fit.lr_mlp)
+    for key, value in params.items():
+        opt[key] = value
+    if background == "learned":
+        opt["background"] = dr.zeros(mi.Float, 3)
+    set_learning_rates(opt, cfg, 0.0)
+    return opt
+
+
+def set_learning_rates(opt: Adam, cfg: RunConfig, progress: float) -> None:
+    """Exponential decay to lr_decay x the initial rates at progress 1 (fraction of all steps)."""
+    scale = cfg.fit.lr_decay ** min(progress, 1.0)
+    rates = {key: cfg.fit.lr_grid * scale for key in GRID_KEYS}
+    rates[MLP_KEY] = cfg.fit.lr_mlp * scale
+    if "background" in opt:
+        rates["background"] = cfg.fit.lr_mlp * 10 * scale
+    opt.set_learning_rate(rates)
+
+
+def make_field(cfg: RunConfig, dataset: Dataset) -> VoxelField:
+    box_min, box_max = scene_box(dataset)
+    return VoxelField(cfg.field, box_min, box_max, seed=cfg.fit.seed, step_ratio=cfg.fit.step_ratio,
+                      weight_threshold=cfg.fit.weight_threshold)
+
+
+# ---------------------------------------------------------------- checkpoints
+
+def checkpoint_path(run_dir: Path, epoch: int) -> Path:
+    return Path(run_dir) / "ckpt" / f"epoch_{epoch:03d}.npz"
+
+
+def save_checkpoint(path: Path, field: VoxelField, opt: Adam, epoch: int, step: int, elapsed_s: float) -> None:
+    """Write field + optimizer state as plain arrays, atomically (temp file, then rename)."""
+    arrays = {f"field.{k}": v for k, v in field.state(opt).items()}
+    for key, (value, _, _, (t, m, v, _)) in opt.state.items():
+        arrays[f"opt.{key}.m"] = np.asarray(m)
+        arrays[f"opt.{key}.v"] = np.asarray(v)
+        arrays[f"opt.{key}.t"] = np.asarray(t)
+        if key == "background":
+            arrays["background"] = np.asarray(value)
+    arrays.update(epoch=np.array(epoch), step=np.array(step), elapsed_s=np.array(elapsed_s))
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.tmp")
+    with open(tmp, "wb") as fh:
+        np.savez(fh, **arrays)
+    os.replace(tmp, path)
+
+
+def load_checkpoint(path: Path) -> dict[str, np.ndarray]:
+    """Arrays of a checkpoint; InputError naming the file when it is missing or corrupt."""
+    if not path.is_file():
+        raise InputError(f"checkpoint {path} is missing; run `radiance fit` first (or pick another --epoch)")
+    try:
+        with np.load(path, allow_pickle=False) as npz:
+            return {k: npz[k] for k in npz.files}
+    except Exception as exc:  # zipfile/ValueError/OSError: any unreadable file is the same problem
+        raise InputError(f"checkpoint {path} is corrupt ({type(exc).__name__}); delete it and resume "
+                         "from an earlier epoch") from None
+
+
+def restore(field: VoxelField, state: dict, cfg: RunConfig, background) -> Adam:
+    """Field parameters and an optimizer with its moments, from checkpoint arrays."""
+    try:
+        params = field.params_from_state({k[6:]: v for k, v in state.items() if k.startswith("field.")})
+    except (KeyError, ValueError) as exc:
+        raise InputError(f"checkpoint does not match this run's config: {exc}") from None
+    opt = make_optimizer(cfg, params, background)
+    if "background" in state:
+        opt["background"] = mi.Float(state["background"])
+    for key in list(opt.state):
+        if f"opt.{key}.m" in state:
+            value, promoted, lr, (t, m, v, vmax) = opt.state[key]
+            tp = type(m)
+            opt.state[key] = (value, promoted, lr, (type(t)(state[f"opt.{key}.t"]), tp(state[f"opt.{key}.m"]),
+                                                    tp(state[f"opt.{key}.v"]), vmax))
+    return opt
+
+
+def latest_epoch(run_dir: Path) -> int:
+    """Newest epoch with a checkpoint in run_dir, 0 when none."""
+    found = [int(p.stem.split("_")[1]) for p in (Path(run_dir) / "ckpt").glob("epoch_*.npz")]
+    return max(found, default=0)
+
+
+def load_run(run_dir: Path) -> tuple[RunConfig, Dataset]:
+    """A run's config and its dataset (as the fit saw it); InputError when either is missing or bad."""
+    from radiance.dataset import load_dataset
+
+    path = Path(run_dir) / "config.json"
+    if not path.is_file():
+        raise InputError(f"{path} is missing: {run_dir} is not a fitted run (run `radiance fit DATA --out {run_dir}`)")
+    try:
+        cfg = RunConfig.from_json(path.read_text())
+    except (ValueError, TypeError) as exc:
+        raise InputError(f"{path} is not a valid run config ({exc}); re-run `radiance fit`") from None
+    return cfg, load_dataset(cfg.data, downscale=cfg.downscale, holdout_every=cfg.holdout_every)
+
+
+def restore_run(run_dir: Path, cfg: RunConfig, dataset: Dataset, epoch: int):
+    """(field, optimizer, background Array3f) of a run's checkpoint at ``epoch``."""
+    if epoch <= 0:
+        raise InputError(f"{run_dir}: no checkpoint in {Path(run_dir) / 'ckpt'}; run `radiance fit` first")
+    field = make_field(cfg, dataset)
+    background = resolve_background(cfg, dataset)
+    opt = restore(field, load_checkpoint(checkpoint_path(run_dir, epoch)), cfg, background)
+    field.load(opt)
+    return field, opt, background_color(opt, background)
+
+
+# ---------------------------------------------------------------- evaluation and records
+
+def evaluate_views(field: VoxelField, dataset: Dataset, background, chunk: int) -> tuple[float, float]:
+    """Mean PSNR (dB) and SSIM over the held-out views."""
+    scores = []
+    for i in dataset.test:
+        rgb, _, _ = render_image(field, dataset.cameras[i], background, chunk)
+        scores.append((psnr(rgb, dataset.images[i]), ssim(rgb, dataset.images[i])))
+    return tuple(float(np.mean(s)) for s in zip(*scores)) if scores else (float("nan"), float("nan"))
+
+
+def write_metrics(run_dir: Path, records: list[Metrics]) -> None:
+    rows = [asdict(r) for r in records]
+    tmp = run_dir / ".metrics.json.tmp"
+    tmp.write_text(json.dumps(rows, indent=2))
+    os.replace(tmp, run_dir / "metrics.json")
+    with open(run_dir / ".metrics.csv.tmp", "w", newline="") as fh:
+        writer = csv.DictWriter(fh, fieldnames=list(rows[0]) if rows else ["epoch"])
+        writer.writeheader()
+        writer.writerows(rows)
+    os.replace(run_dir / ".metrics.csv.tmp", run_dir / "metrics.csv")
+
+
+def read_metrics(run_dir: Path) -> list[Metrics]:
+    path = Path(run_dir) / "metrics.json"
+    return [Metrics(**r) for r in json.loads(path.read_text())] if path.is_file() else []
+
+
+# ---------------------------------------------------------------- the loop
+
+def train_step(field, opt, rays: TrainRays, perm, start: int, n: int, step: int, background, cfg):
+    """One step on rays perm[start:start + n]; returns (loss Float, RayOutput)."""
+    ids = dr.gather(mi.UInt32, perm, dr.opaque(mi.UInt32, start) + dr.arange(mi.UInt32, n))
+    jitter = mi.sample_tea_float32(ids, dr.opaque(mi.UInt32, step))
+    field.load(opt)
+    out = field.render(dr.gather(mi.Array3f, rays.origins, ids), dr.gather(mi.Array3f, rays.dirs, ids), jitter,
+                       background_color(opt, background))
+    loss = dr.mean(dr.squared_norm(out.rgb - dr.gather(mi.Array3f, rays.rgb, ids))) / 3.0
+    if cfg.fit.tv_weight > 0:
+        loss = loss + cfg.fit.tv_weight * field.tv_loss(opt)
+    dr.backward(loss, flags=dr.ADFlag.Default | dr.ADFlag.AllowNoGrad)  # a batch may miss the box
+    opt.step()
+    return loss, out
+
+
+def fit(dataset: Dataset, cfg: RunConfig, run_dir: Path, resume: bool = False, progress: bool = True) -> FitResult:
+    """Fit a VoxelField to ``dataset`` for cfg.fit.epochs epochs, writing everything into run_dir."""
+    run_dir = Path(run_dir)
+    if len(dataset.train) == 0:
+        raise InputError(f"{dataset.root}: no training views")
+    field = make_field(cfg, dataset)
+    background = resolve_background(cfg, dataset)
+    rays = training_rays(dataset)
+    steps_per_epoch = math.ceil(rays.count / cfg.fit.batch_rays)
+    total_steps = steps_per_epoch * cfg.fit.epochs
+    schedule = resolution_schedule(cfg, steps_per_epoch)
+    epoch, step, elapsed = 0, 0, 0.0
+    records = read_metrics(run_dir) if resume else []
+    if resume and latest_epoch(run_dir):
+        epoch = latest_epoch(run_dir)
+        state = load_checkpoint(checkpoint_path(run_dir, epoch))
+        opt = restore(field, state, cfg, background)
+        step, elapsed = int(state["step"]), float(state["elapsed_s"])
+        records = [r for r in records if r.epoch <= epoch]
+    else:
+        opt = make_optimizer(cfg, field.initial_params(), background)
+    run_dir.mkdir(parents=True, exist_ok=True)
+    cfg.save(run_dir / "config.json")
+    bar = tqdm(total=total_steps, initial=step, unit="step", disable=not progress, dynamic_ncols=True)
+    last_psnr = records[-1].psnr if records else float("nan")
+    while epoch < cfg.fit.epochs:
+        perm = mi.UInt32(np.random.default_rng([cfg.fit.seed, epoch]).permutation(rays.count).astype(np.uint32))
+        t_epoch, rays_done, samples_done, loss_sum = time.perf_counter(), 0, 0, 0.0
+        for start in range(0, rays.count, cfg.fit.batch_rays):
+            if step in schedule and schedule[step] != field.res:
+                for key, value in field.upsampled(opt, schedule[step]).items():
+                    opt[key] = value
+                set_learning_rates(opt, cfg, step / total_steps)
+            n = min(cfg.fit.batch_rays, rays.count - start)
+            set_learning_rates(opt, cfg, step / total_steps)
+            loss, out = train_step(field, opt, rays, perm, start, n, step, background, cfg)
+            step += 1
+            if step >= cfg.fit.occupancy_start * steps_per_epoch and step % cfg.fit.occupancy_every == 0:
+                field.update_occupancy(opt, cfg.fit.occupancy_threshold)
+            loss_value = float(loss[0])
+            loss_sum += loss_value * n
+            rays_done += n
+            samples_done += out.n_density
+            rate = rays_done / max(time.perf_counter() - t_epoch, 1e-9)
+            bar.set_postfix_str(f"epoch {epoch + 1} loss {loss_value:.4f} psnr {last_psnr:.2f} "
+                                f"{rate / 1e3:.1f}k rays/s", refresh=False)
+            bar.update(1)
+        epoch += 1
+        epoch_s = time.perf_counter() - t_epoch
+        elapsed += epoch_s
+        save_checkpoint(checkpoint_path(run_dir, epoch), field, opt, epoch, step, elapsed)
+        field.load(opt)
+        value_psnr, value_ssim = evaluate_views(field, dataset, background_color(opt, background),
+                                                cfg.render.chunk_rays)
+        last_psnr = value_psnr
+        records.append(Metrics(epoch, value_psnr, value_ssim, loss_sum / rays_done, elapsed,
+                               rays_done / epoch_s, samples_done / epoch_s, field.res))
+        write_metrics(run_dir, records)
+        bar.write(f"epoch {epoch:3d}  psnr {value_psnr:6.2f} dB  ssim {value_ssim:.4f}  loss {loss_sum / rays_done:.5f}"
+                  f"  train {elapsed:7.1f} s  {rays_done / epoch_s / 1e3:.1f}k rays/s  grid {field.res}")
+    bar.close()
+    return FitResult(run_dir, tuple(records))

@@ -1,0 +1,151 @@
+"""Ray marching and emission-absorption compositing in Dr.Jit, shared by every field.
+
+Layout: a batch holds n_rays rays (world-space origins and unit directions). Samples are flat arrays
+ordered ray by ray and, within a ray, front to back; each carries its ray's index (``ray``). Per-ray
+sums are scatter-adds over ``ray``; transmittance is a segmented exclusive prefix sum of optical depth,
+done as one global prefix sum in float64 minus the value at each ray's first sample (float32 would lose
+the per-ray differences once the running sum over a batch reaches ~1e6).
+Colours are sRGB-encoded values in [0, 1], as the dataset stores them.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import drjit as dr
+import mitsuba as mi
+import numpy as np
+
+
+@dataclass
+class RayOutput:
+    """What a renderer returns for n_rays rays.
+
+    rgb: Array3f (n_rays,) composited colour; opacity: Float (n_rays,) in [0, 1];
+    depth: Float (n_rays,) weight-summed distance along the ray (world units), not normalised by opacity;
+    n_density, n_color: samples that reached the density lookup and the colour decoder (Python ints).
+    """
+
+    rgb: mi.Array3f
+    opacity: mi.Float
+    depth: mi.Float
+    n_density: int
+    n_color: int
+
+
+@dataclass
+class Samples:
+    """Flat front-to-back samples of a batch: ray index (UInt32), distance t (Float, world units)."""
+
+    ray: mi.UInt32
+    t: mi.Float
+
+
+def ray_box(origins: mi.Array3f, dirs: mi.Array3f, box_min, box_max) -> tuple[mi.Float, mi.Float]:
+    """Entry and exit distances (Float, world units, entry >= 0) of rays through an axis-aligned box.
+
+    Rays that miss get entry >= exit.
+    """
+    inv = dr.rcp(dirs)
+    t_a = (mi.Array3f(box_min) - origins) * inv
+    t_b = (mi.Array3f(box_max) - origins) * inv
+    t_in = dr.max(dr.minimum(t_a, t_b))
+    t_out = dr.min(dr.maximum(t_a, t_b))
+    return dr.maximum(t_in, 0.0), t_out
+
+
+def march(origins, dirs, box_min, box_max, step: float, max_samples: int, jitter: mi.Float,
+          occupied) -> Samples:
+    """Uniform samples every ``step`` inside the box, jittered per ray, kept only where ``occupied(p)``.
+
+    Args:
+        origins, dirs: Array3f (n_rays,) world-space rays (unit directions).
+        step: spacing (world units); max_samples: samples that cover the longest chord of the box.
+        jitter: Float (n_rays,) offset in [0, 1) of the first sample, in steps.
+        occupied: function Point3f -> Bool, the occupancy test.
+    Returns the kept samples, compacted, in ray order.
+    """
+    n_rays = dr.width(origins)
+    t_in, t_out = ray_box(origins, dirs, box_min, box_max)
+    idx = dr.arange(mi.UInt32, n_rays * max_samples)
+    ray = idx // max_samples
+    t = dr.gather(mi.Float, t_in, ray) + (mi.Float(idx - ray * max_samples) + dr.gather(mi.Float, jitter, ray)) * step
+    p = dr.gather(mi.Array3f, origins, ray) + t * dr.gather(mi.Array3f, dirs, ray)
+    keep = (t < dr.gather(mi.Float, t_out, ray)) & occupied(p)
+    sel = dr.compress(keep)
+    if dr.width(sel) == 0:
+        return Samples(ray=mi.UInt32(), t=mi.Float())
+    # Recompute t from the kept indices rather than gathering it: t above is never materialised.
+    ray = sel // max_samples
+    t = dr.gather(mi.Float, t_in, ray) + (mi.Float(sel - ray * max_samples) + dr.gather(mi.Float, jitter, ray)) * step
+    return Samples(ray=ray, t=t)
+
+
+def composite_weights(ray: mi.UInt32, tau: mi.Float, n_rays: int) -> mi.Float:
+    """Compositing weights w_i = T_i (1 - exp(-tau_i)) of flat samples in ray order.
+
+    ray: UInt32 (n,) ray index of each sample, non-decreasing; tau: Float (n,) optical depth of each
+    sample's segment (density x step, >= 0). T_i = exp(-sum of tau over the earlier samples of its ray).
+    """
+    before = dr.prefix_sum(mi.Float64(tau))  # exclusive, over the whole batch
+    counts = dr.zeros(mi.UInt32, n_rays)
+    dr.scatter_reduce(dr.ReduceOp.Add, counts, 1, ray)
+    first = dr.prefix_sum(counts)  # index of each ray's first sample
+    start = dr.gather(mi.Float64, before, dr.gather(mi.UInt32, first, ray))
+    transmittance = dr.exp(-mi.Float(before - start))
+    return transmittance * (1.0 - dr.exp(-tau))
+
+
+def ray_sum(values, ray: mi.UInt32, n_rays: int):
+    """Per-ray sums (n_rays,) of per-sample ``values`` (Float or Array3f), differentiable."""
+    out = dr.zeros(type(values), n_rays)
+    dr.scatter_reduce(dr.ReduceOp.Add, out, values, ray)
+    return out
+
+
+def softplus(x):
+    """log(1 + exp(x)), stable for large |x| (Dr.Jit 1.5 has no log1p)."""
+    return dr.maximum(x, 0.0) + dr.log(1.0 + dr.exp(-dr.abs(x)))
+
+
+def sigmoid(x):
+    """1 / (1 + exp(-x))."""
+    return dr.rcp(1.0 + dr.exp(-x))
+
+
+def to_rays(origins: np.ndarray, dirs: np.ndarray) -> tuple[mi.Array3f, mi.Array3f]:
+    """Dr.Jit Array3f rays from numpy (n, 3) origins and unit directions."""
+    return (mi.Array3f(np.ascontiguousarray(origins.T, dtype=np.float32)),
+            mi.Array3f(np.ascontiguousarray(dirs.T, dtype=np.float32)))
+
+
+def camera_rays(cam) -> tuple[np.ndarray, np.ndarray]:
+    """Rays through every pixel centre of a Camera: origins and directions (H * W, 3) float32, row-major."""
+    from radiance.camera import pixel_rays
+
+    v, u = np.mgrid[0:cam.height, 0:cam.width] + 0.5
+    o, d = pixel_rays(cam, u.reshape(-1), v.reshape(-1))
+    return o.astype(np.float32), d.astype(np.float32)
+
+
+def render_image(field, cam, background: mi.Array3f, chunk: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Render a whole Camera view in chunks of ``chunk`` rays, without gradients.
+
+    Returns rgb (H, W, 3) float32 sRGB-encoded, depth (H, W) float32 camera z-depth (world units, 0 where
+    opacity < 0.5) and opacity (H, W) float32.
+    """
+    o, d = camera_rays(cam)
+    rgb, dist, alpha = [], [], []
+    with dr.suspend_grad():
+        for s in range(0, len(o), chunk):
+            ro, rd = to_rays(o[s:s + chunk], d[s:s + chunk])
+            out = field.render(ro, rd, dr.full(mi.Float, 0.5, dr.width(ro)), background)
+            rgb.append(np.asarray(out.rgb).T)
+            dist.append(np.asarray(out.depth))
+            alpha.append(np.asarray(out.opacity))
+    rgb, dist, alpha = np.concatenate(rgb), np.concatenate(dist), np.concatenate(alpha)
+    z_per_t = d @ cam.world_from_cam[:3, 2]  # unit ray direction's component along the optical axis
+    depth = np.where(alpha >= 0.5, dist / np.maximum(alpha, 1e-6) * z_per_t, 0.0)
+    shape = (cam.height, cam.width)
+    return (np.clip(rgb, 0, 1).reshape(*shape, 3).astype(np.float32), depth.reshape(shape).astype(np.float32),
+            alpha.reshape(shape).astype(np.float32))

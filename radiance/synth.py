@@ -1,0 +1,291 @@
+"""``radiance synth``: render a ground-truth dataset of a built-in Mitsuba scene (scenes/).
+
+Output folder layout (dataset.py reads exactly this):
+
+- ``images/{train,test}_NNN.png``: sRGB 8-bit RGB; ``images/<name>.exr``: the same render, linear RGB float;
+- ``depth/<name>.exr``: one channel ``Y``, float32 camera z-depth (along the camera's +z, world units) of
+  the surface seen through each pixel centre, 0 where the ray hits nothing (the background);
+- ``poses_bounds.npy``: (N, 17) LLFF rows of all views in sorted file-name order (test_* before train_*),
+  near/far the 0.1 / 99.9 percentiles of each view's depth, as LLFF's imgs2poses does;
+- ``transforms.json`` (all views, same order), ``transforms_train.json``, ``transforms_test.json``;
+- ``manifest.json``: scene, rig, seed, size, spp, integrator, world bbox, sRGB background, split names.
+
+The same arguments give byte-identical files: the rig's numpy RNG and each view's Mitsuba sampler seed
+derive from ``seed``. Everything is written to a temporary sibling folder renamed into place at the end.
+"""
+
+from __future__ import annotations
+
+import itertools
+import json
+import math
+import shutil
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+from radiance import __version__, camera
+from radiance.camera import Camera
+from radiance.errors import InputError
+
+RIGS = ("orbit", "hemisphere", "forward")
+ORBIT_TRAIN_ELEVATIONS_DEG = (15.0, 45.0)  # train views alternate between two rings...
+ORBIT_TEST_ELEVATION_DEG = 30.0  # ...and test views lie on a ring between them: never a training position
+HEMISPHERE_ELEVATION_DEG = (10.0, 85.0)  # above the slab's plane; below 90 so look_at's up stays defined
+FORWARD_DIRECTION = (0.0, -math.cos(math.radians(25.0)), math.sin(math.radians(25.0)))  # target -> plane
+FORWARD_EXTENT = (0.35, 0.25)  # half-size of the camera plane (right, up) per 4 world units of distance
+SAMPLER = "ldsampler"  # low-discrepancy: 4x fewer samples than independent for the same seed-to-seed PSNR
+SPLITS = ("train", "test")
+
+
+def list_scenes() -> list[tuple[str, str]]:
+    """(name, one-line description) of every built-in scene."""
+    from scenes import SCENES
+
+    return [(name, spec.description) for name, spec in SCENES.items()]
+
+
+# ---------------------------------------------------------------- rigs (pure)
+
+def rig_poses(rig: str, n: int, distance: float, target, split: str, seed: int) -> list[np.ndarray]:
+    """``n`` world_from_cam (4, 4) float64 poses (OpenCV axes) of one split of a camera rig.
+
+    orbit: train on two rings (15 and 45 degrees elevation), test on a ring at 30 degrees, azimuths
+    offset by a seeded random angle; hemisphere: directions uniform in solid angle between 10 and 85
+    degrees elevation (as NeRF-synthetic), test drawn like train from another stream; forward:
+    LLFF-like, cameras uniform on a small plane facing the target from -y, all with one orientation.
+    distance: world units from ``target`` (x, y, z) to the cameras (to the plane's centre for forward).
+    """
+    target = np.asarray(target, dtype=np.float64)
+    rng = np.random.default_rng([seed, SPLITS.index(split)])
+    if rig == "orbit":
+        if split == "test":
+            return camera.orbit_poses(target, distance, ORBIT_TEST_ELEVATION_DEG, n, start_deg=rng.uniform(0, 360))
+        step = 360.0 / max(1, (n + 1) // 2)  # the upper ring is turned half a step against the lower
+        rings = [camera.orbit_poses(target, distance, el, (n + 1 - k) // 2, start_deg=0.5 * step * k)
+                 for k, el in enumerate(ORBIT_TRAIN_ELEVATIONS_DEG)]
+        return [rings[i % 2][i // 2] for i in range(n)]
+    if rig == "hemisphere":
+        lo, hi = (math.sin(math.radians(e)) for e in HEMISPHERE_ELEVATION_DEG)
+        z, az = rng.uniform(lo, hi, n), rng.uniform(0, 2 * math.pi, n)
+        dirs = np.stack([np.sqrt(1 - z**2) * np.cos(az), np.sqrt(1 - z**2) * np.sin(az), z], axis=1)
+        return [camera.look_at(target + distance * d, target) for d in dirs]
+    if rig == "forward":
+        centre = camera.look_at(target + distance * np.asarray(FORWARD_DIRECTION), target)
+        offsets = rng.uniform(-1, 1, (n, 2)) * np.asarray(FORWARD_EXTENT) * distance / 4.0
+        poses = []
+        for dx, dy in offsets:
+            m = centre.copy()
+            m[:3, 3] += dx * m[:3, 0] - dy * m[:3, 1]  # OpenCV +y is down: -dy moves the camera up
+            poses.append(m)
+        return poses
+    raise InputError(f"unknown rig {rig!r}; use one of: {', '.join(RIGS)}")
+
+
+def view_seed(seed: int, split: str, index: int) -> int:
+    """Mitsuba sampler seed (uint32) of one view, distinct per (seed, split, index)."""
+    return int(np.random.SeedSequence([seed, SPLITS.index(split), index]).generate_state(1)[0])
+
+
+def near_far(depth: np.ndarray, cam: Camera, bbox) -> tuple[float, float]:
+    """LLFF bounds of one view (world units): 0.1 and 99.9 percentiles of its (H, W) z-depths > 0.
+
+    A view that sees no geometry falls back to the z-range of the bbox's corners ((2, 3) min, max).
+    """
+    z = depth[depth > 0]
+    if z.size:
+        return float(np.percentile(z, 0.1)), float(np.percentile(z, 99.9))
+    corners = np.array(list(itertools.product(*zip(*bbox))), dtype=np.float64)  # (8, 3)
+    _, _, cz = camera.project(cam, corners)
+    return max(float(cz.min()), 1e-3), max(float(cz.max()), 2e-3)
+
+
+def srgb8(linear: np.ndarray) -> np.ndarray:
+    """(H, W, 3) uint8 sRGB-encoded image of a (H, W, 3) linear RGB image (clipped to [0, 1])."""
+    from scenes.common import linear_to_srgb
+
+    return np.round(linear_to_srgb(linear) * 255.0).astype(np.uint8)
+
+
+# ---------------------------------------------------------------- Mitsuba rendering
+
+def load_scene(spec, cam: Camera, spp: int):
+    """Mitsuba scene of ``spec`` with one sensor ("camera") of ``cam``'s intrinsics and pose.
+
+    The box filter keeps each sample in its own pixel, like the pixel-footprint average a radiance
+    field renders; ``spp`` samples per pixel from the low-discrepancy sampler.
+    """
+    import mitsuba as mi
+
+    p = camera.mitsuba_perspective(cam)
+    scene = spec.build()
+    scene["integrator"] = dict(spec.integrator)
+    scene["camera"] = {
+        "type": "perspective", "fov": p["fov_x_deg"], "fov_axis": "x",
+        "principal_point_offset_x": p["principal_point_offset_x"],
+        "principal_point_offset_y": p["principal_point_offset_y"],
+        "to_world": mi.ScalarTransform4f(camera.mitsuba_to_world(cam)),
+        "film": {"type": "hdrfilm", "width": p["width"], "height": p["height"], "rfilter": {"type": "box"},
+                 "pixel_format": "rgb"},
+        "sampler": {"type": SAMPLER, "sample_count": spp},
+    }
+    return mi.load_dict(scene)
+
+
+def render_view(scene, params, cam: Camera, seed: int) -> np.ndarray:
+    """(H, W, 3) float32 linear RGB render of ``scene`` from ``cam`` (same intrinsics as the sensor)."""
+    import mitsuba as mi
+
+    params["camera.to_world"] = mi.ScalarTransform4f(camera.mitsuba_to_world(cam))
+    params.update()
+    return np.asarray(mi.render(scene, seed=seed).numpy(), dtype=np.float32)
+
+
+def depth_map(scene, cam: Camera) -> np.ndarray:
+    """(H, W) float32 camera z-depth (world units) of the first hit through each pixel centre; 0 on a miss."""
+    import mitsuba as mi
+
+    v, u = np.mgrid[0:cam.height, 0:cam.width] + 0.5
+    origins, dirs = camera.pixel_rays(cam, u, v)
+    o, d = origins.reshape(-1, 3).T.astype(np.float32), dirs.reshape(-1, 3).T.astype(np.float32)
+    si = scene.ray_intersect(mi.Ray3f(mi.Point3f(*o), mi.Vector3f(*d)))
+    t = np.where(si.is_valid().numpy(), si.t.numpy(), 0.0)
+    z = t * (dirs.reshape(-1, 3) @ cam.world_from_cam[:3, 2])
+    return z.reshape(cam.height, cam.width).astype(np.float32)
+
+
+# ---------------------------------------------------------------- files
+
+def write_exr(path: Path, image: np.ndarray) -> None:
+    """Write a (H, W, 3) linear RGB or (H, W) single-channel ("Y") float32 image as ZIP-compressed EXR."""
+    import OpenEXR
+
+    header = {"compression": OpenEXR.ZIP_COMPRESSION, "type": OpenEXR.scanlineimage}
+    channels = {"RGB" if image.ndim == 3 else "Y": np.ascontiguousarray(image, dtype=np.float32)}
+    with OpenEXR.File(header, channels) as f:
+        f.write(str(path))
+
+
+def write_view(root: Path, name: str, image: np.ndarray, depth: np.ndarray) -> None:
+    """PNG (sRGB 8-bit), linear EXR and depth EXR of one view, under ``root``."""
+    from PIL import Image
+
+    Image.fromarray(srgb8(image)).save(root / "images" / f"{name}.png")
+    write_exr(root / "images" / f"{name}.exr", image)
+    write_exr(root / "depth" / f"{name}.exr", depth)
+
+
+def write_json(path: Path, content: dict) -> None:
+    """Write ``content`` as indented JSON (stable key order, so reruns give identical bytes)."""
+    path.write_text(json.dumps(content, indent=2) + "\n")
+
+
+def write_metadata(root: Path, spec, views: dict[str, Camera], bounds: dict[str, tuple[float, float]],
+                   settings: dict) -> None:
+    """poses_bounds.npy, transforms*.json and manifest.json for ``views`` (name -> Camera)."""
+    names = sorted(views)
+    rows = [camera.to_llff_row(views[n], *bounds[n]) for n in names]
+    np.save(root / "poses_bounds.npy", np.asarray(rows, dtype=np.float64))
+    write_json(root / "transforms.json", camera.to_transforms([views[n] for n in names],
+                                                              [f"images/{n}.png" for n in names]))
+    split = {s: [n for n in names if n.startswith(s + "_")] for s in SPLITS}
+    for s, members in split.items():
+        write_json(root / f"transforms_{s}.json", camera.to_transforms([views[n] for n in members],
+                                                                       [f"images/{n}.png" for n in members]))
+    write_json(root / "manifest.json", {
+        "scene": spec.name, "description": spec.description, **settings,
+        "integrator": spec.integrator, "sampler": SAMPLER,
+        "bbox": [list(spec.bbox[0]), list(spec.bbox[1])], "background": list(spec.background),
+        "train": [f"{n}.png" for n in split["train"]], "test": [f"{n}.png" for n in split["test"]],
+        "radiance_version": __version__})
+
+
+# ---------------------------------------------------------------- the stage
+
+def make_views(spec, rig: str, n_train: int, n_test: int, res: int, seed: int) -> dict[str, tuple[Camera, int]]:
+    """name -> (Camera, sampler seed) of every view; square images, the scene's field of view."""
+    f = 0.5 * res / math.tan(math.radians(spec.fov_x_deg) / 2)
+    views = {}
+    for split, n in (("train", n_train), ("test", n_test)):
+        width = max(3, len(str(n - 1)))  # zero-padded so file-name order is view order
+        for i, pose in enumerate(rig_poses(rig, n, spec.camera_distance, spec.target, split, seed)):
+            views[f"{split}_{i:0{width}d}"] = (Camera(pose, f, f, res / 2, res / 2, res, res), view_seed(seed, split, i))
+    return views
+
+
+def check_args(scene: str, views: int, test_views: int, res: int, spp: int | None, rig: str):
+    """The SceneSpec of ``scene``; InputError (one line) on any bad argument."""
+    from scenes import SCENES
+
+    if scene not in SCENES:
+        raise InputError(f"unknown scene {scene!r}; built-in scenes: {', '.join(SCENES)}")
+    if rig not in RIGS:
+        raise InputError(f"unknown rig {rig!r}; use one of: {', '.join(RIGS)}")
+    if views < 1 or test_views < 0:
+        raise InputError(f"need --views >= 1 and --test-views >= 0, got {views} and {test_views}")
+    if res < 8:
+        raise InputError(f"--res must be at least 8 pixels, got {res}")
+    if spp is not None and (spp < 1 or 4 ** round(math.log(spp, 4)) != spp):
+        raise InputError(f"--spp must be a power of 4 (1, 4, 16, 64, 256, 1024) for the {SAMPLER} sampler, got {spp}")
+    return SCENES[scene]
+
+
+def temp_folder(out: Path) -> Path:
+    """A fresh temporary folder beside ``out``; InputError naming the folder when it cannot be made."""
+    if out.exists() and not out.is_dir():
+        raise InputError(f"output {out} exists and is not a folder")
+    if out.is_dir() and any(out.iterdir()) and not (out / "manifest.json").is_file():
+        raise InputError(f"output folder {out} is not empty and holds no synth dataset; choose another")
+    try:
+        out.parent.mkdir(parents=True, exist_ok=True)
+        return Path(tempfile.mkdtemp(prefix=f".{out.name}.", suffix=".tmp", dir=out.parent))
+    except OSError as exc:
+        raise InputError(f"cannot write the output folder {out}: {exc.strerror or exc}") from None
+
+
+def move_into_place(tmp: Path, out: Path) -> None:
+    """Replace ``out`` (absent, empty, or an earlier synth dataset) by ``tmp`` with renames."""
+    old = None
+    if out.exists():
+        old = out.with_name(f".{out.name}.old")
+        shutil.rmtree(old, ignore_errors=True)
+        out.rename(old)
+    tmp.rename(out)
+    if old is not None:
+        shutil.rmtree(old)
+
+
+def synthesize(scene: str, out, views: int = 100, test_views: int = 25, res: int = 200, spp: int | None = None,
+               rig: str = "hemisphere", seed: int = 0) -> Path:
+    """Render a dataset of built-in ``scene`` into folder ``out`` (layout in the module docstring).
+
+    views, test_views: training and held-out view counts; res: image width = height (pixels);
+    spp: samples per pixel (a power of 4; None = the scene's default); rig: orbit, hemisphere or forward;
+    seed: seeds the rig's poses and the renders. Returns the folder. Raises InputError on bad arguments.
+    """
+    import mitsuba as mi
+    from tqdm import tqdm
+
+    spec = check_args(scene, views, test_views, res, spp, rig)
+    spp = spec.spp if spp is None else spp
+    out = Path(out)
+    cams = make_views(spec, rig, views, test_views, res, seed)
+    tmp = temp_folder(out)
+    try:
+        (tmp / "images").mkdir()
+        (tmp / "depth").mkdir()
+        mi_scene = load_scene(spec, next(iter(cams.values()))[0], spp)
+        params = mi.traverse(mi_scene)
+        bounds = {}
+        for name, (cam, view_sd) in tqdm(cams.items(), desc=f"synth {scene}", unit="view"):
+            depth = depth_map(mi_scene, cam)
+            write_view(tmp, name, render_view(mi_scene, params, cam, view_sd), depth)
+            bounds[name] = near_far(depth, cam, spec.bbox)
+        settings = {"rig": rig, "seed": seed, "width": res, "height": res, "spp": spp}
+        write_metadata(tmp, spec, {n: c for n, (c, _) in cams.items()}, bounds, settings)
+        move_into_place(tmp, out)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    return out

@@ -1,0 +1,201 @@
+"""`radiance poses` on tiny real inputs: a handful of downscaled beer photos plus bad files.
+
+Each SfM run here takes a few seconds on 2 cores (360x640 photos, sequential matching).
+"""
+
+import hashlib
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+from PIL import Image
+
+from radiance import colmap
+from radiance.errors import InputError
+
+BEER = Path(__file__).resolve().parents[2].parent / "shared" / "data" / "beer" / "images"
+if not BEER.is_dir():
+    BEER = Path("/work/shared/data/beer/images")
+pytestmark = pytest.mark.skipif(not BEER.is_dir(), reason="beer photos not available")
+
+
+def small_beer(folder: Path, frames, size=(360, 640), prefix="") -> list[str]:
+    folder.mkdir(parents=True, exist_ok=True)
+    names = []
+    for i in frames:
+        name = f"{prefix}{i:04d}.jpg"
+        with Image.open(BEER / f"{i:04d}.jpg") as im:
+            im.resize(size, Image.LANCZOS).save(folder / name, quality=92)
+        names.append(name)
+    return names
+
+
+def noise_photo(path: Path, seed: int, size=(360, 640)):
+    """A textured photo that matches nothing: smoothed random noise."""
+    rng = np.random.default_rng(seed)
+    small = rng.integers(0, 255, (size[1] // 8, size[0] // 8, 3), dtype=np.uint8)
+    Image.fromarray(small).resize(size, Image.BICUBIC).save(path, quality=92)
+
+
+def digest(folder: Path) -> dict:
+    return {p.name: hashlib.sha1(p.read_bytes()).hexdigest() for p in sorted(folder.iterdir())}
+
+
+def run_cli(*args):
+    return subprocess.run([sys.executable, "-m", "radiance.cli", *map(str, args)], capture_output=True, text=True)
+
+
+@pytest.fixture(scope="module")
+def poses_run(tmp_path_factory):
+    """8 good photos (one stored sideways with an EXIF rotation), a truncated JPEG and a .txt, run through
+    the CLI in a child process that then writes a PNG (TRAPS: pycolmap + Pillow)."""
+    root = tmp_path_factory.mktemp("poses")
+    photos = root / "photos"
+    names = small_beer(photos, range(0, 16, 2))
+    rotated = photos / names[3]
+    with Image.open(rotated) as im:
+        exif = Image.Exif()
+        exif[0x0112] = 6  # stored turned 90 degrees counter-clockwise; display rotates it back
+        im.transpose(Image.Transpose.ROTATE_90).save(rotated, quality=92, exif=exif)
+    data = (photos / names[0]).read_bytes()
+    (photos / "broken.jpg").write_bytes(data[: len(data) // 3])
+    (photos / "notes.txt").write_text("not a photo")
+    before = digest(photos)
+    scene = root / "scene"
+    code = ("import sys; from radiance.cli import main; rc = main(sys.argv[1:-1]);"
+            "import numpy as np, PIL.Image; PIL.Image.fromarray(np.zeros((8, 8, 3), np.uint8)).save(sys.argv[-1]);"
+            "sys.exit(rc)")
+    png = root / "after.png"
+    proc = subprocess.run([sys.executable, "-c", code, "poses", photos, "--out", scene, "--matcher",
+                           "sequential", str(png)], capture_output=True, text=True)
+    return root, photos, scene, names, before, proc, png
+
+
+def test_poses_writes_a_consistent_dataset(poses_run):
+    root, photos, scene, names, before, proc, png = poses_run
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    assert digest(photos) == before  # inputs untouched
+    assert "broken.jpg" in proc.stderr and "unreadable" in proc.stderr
+    assert "registered:     8 of 8" in proc.stdout
+    for f in ("cameras.bin", "images.bin", "points3D.bin"):
+        assert (scene / "sparse" / "0" / f).is_file()
+    model = colmap.load_sparse_model(scene / "sparse" / "0")
+    assert model.names == names
+    assert sorted(p.name for p in (scene / "images").iterdir()) == names
+    for f in (2, 4, 8):
+        assert sorted(p.stem for p in (scene / f"images_{f}").iterdir()) == [Path(n).stem for n in names]
+    rows = np.load(scene / "poses_bounds.npy")
+    np.testing.assert_allclose(rows, colmap.llff_poses_bounds(model))
+    assert rows.shape == (8, 17) and np.all(rows[:, 15] > 0) and np.all(rows[:, 16] > rows[:, 15])
+    w, h = model.cameras[0].width, model.cameras[0].height
+    assert h > w  # portrait, the EXIF-rotated photo included
+    with Image.open(scene / "images" / names[3]) as im:
+        assert im.size == (w, h)
+    import json
+
+    meta = json.loads((scene / "transforms.json").read_text())
+    assert [f["file_path"] for f in meta["frames"]] == [f"images/{n}" for n in names]
+    assert colmap.consecutive_rotation_jumps(model.cameras).max() < 60
+    assert "pycolmap" not in sys.modules
+
+
+def test_process_that_ran_poses_can_write_png(poses_run):
+    *_, proc, png = poses_run
+    assert proc.returncode == 0
+    with Image.open(png) as im:
+        assert im.size == (8, 8)
+
+
+def test_rerun_reuses_stages_and_force_restarts(poses_run):
+    root, photos, scene, names, *_ = poses_run
+    opts = colmap.PosesOptions(matcher="sequential")
+    again = colmap.run_poses(photos, scene, opts)
+    assert [s for s, _ in again.stage_seconds] == ["read", "write"]
+    assert again.names == tuple(names) and again.skipped[0][0] == "broken.jpg"
+    assert again.ignored == ("notes.txt",)
+    from dataclasses import replace
+
+    forced = colmap.run_poses(photos, scene, replace(opts, force=True))
+    assert [s for s, _ in forced.stage_seconds] == ["read", "features", "match", "map", "undistort", "write"]
+    assert len(forced.names) == 8
+
+
+def test_bad_inputs_fail_before_any_work(tmp_path):
+    empty = tmp_path / "empty"
+    empty.mkdir()
+    few = tmp_path / "few"
+    small_beer(few, range(3), size=(90, 160))
+    sizes = tmp_path / "sizes"
+    small_beer(sizes, range(5), size=(90, 160))
+    with Image.open(sizes / "0004.jpg") as im:
+        im.resize((100, 160)).save(sizes / "0004.jpg")
+    (tmp_path / "file").write_text("x")
+    cases = [(empty, tmp_path / "s1", "empty"), (few, tmp_path / "s2", "only 3 photos"),
+             (sizes, tmp_path / "s3", "0004.jpg (100x160)"), (sizes, tmp_path / "file" / "s4", "cannot write"),
+             (tmp_path / "nope", tmp_path / "s5", "not a folder")]
+    for photos, scene, message in cases:
+        proc = run_cli("poses", photos, "--out", scene)
+        assert proc.returncode == 2, (photos, proc.stderr)
+        lines = proc.stderr.strip().splitlines()
+        assert message in lines[-1] and lines[-1].startswith("radiance poses: error:"), proc.stderr
+        assert not (scene / "colmap").exists()
+
+
+def test_unplaceable_photos_are_named_and_left_out(tmp_path):
+    photos = tmp_path / "photos"
+    names = small_beer(photos, range(0, 16, 2))
+    noise_photo(photos / "zz_noise_a.jpg", 1)
+    noise_photo(photos / "zz_noise_b.jpg", 2)
+    r = colmap.run_poses(photos, tmp_path / "scene", colmap.PosesOptions(matcher="sequential"))
+    assert r.names == tuple(names)
+    assert set(r.unregistered) == {"zz_noise_a.jpg", "zz_noise_b.jpg"}
+    assert "zz_noise_a.jpg" in colmap.format_summary(r)
+    assert sorted(p.name for p in (tmp_path / "scene" / "images").iterdir()) == names
+    assert np.load(tmp_path / "scene" / "poses_bounds.npy").shape == (8, 17)
+
+
+def test_too_few_registered_stops_and_names_failures(tmp_path):
+    photos = tmp_path / "photos"
+    small_beer(photos, range(0, 10, 2))
+    for k in range(5):
+        noise_photo(photos / f"noise_{k}.jpg", 10 + k)
+    with pytest.raises(InputError, match=r"only \d of 10 photos.*noise_0.jpg.*blur"):
+        colmap.run_poses(photos, tmp_path / "scene", colmap.PosesOptions(matcher="sequential"))
+
+
+def test_separate_models_keep_the_largest_and_name_the_rest(tmp_path):
+    # 12 photos of the walk plus 6 mirrored ones: a mirror image is a view of the mirrored scene, which
+    # shares no consistent geometry with the real one, so the mirrored photos make a model of their own.
+    photos = tmp_path / "photos"
+    main = small_beer(photos, range(0, 24, 2), prefix="a_")
+    mirrored = small_beer(photos, range(0, 12, 2), prefix="b_")
+    from PIL import ImageOps
+
+    for n in mirrored:
+        with Image.open(photos / n) as im:
+            ImageOps.mirror(im).save(photos / n, quality=92)
+    r = colmap.run_poses(photos, tmp_path / "scene", colmap.PosesOptions(matcher="sequential"))
+    assert set(r.names) <= set(main) and len(r.names) >= 10
+    assert len(r.other_models) == 1 and set(r.other_models[0]) <= set(mirrored) and len(r.other_models[0]) >= 3
+    assert set(r.unregistered) == set(main + mirrored) - set(r.names)
+    summary = colmap.format_summary(r)
+    assert "separate model 1" in summary and r.other_models[0][0] in summary
+    assert sorted(p.name for p in (tmp_path / "scene" / "images").iterdir()) == list(r.names)
+
+
+def test_imgs2poses_script_poses_scene_images_in_place(tmp_path):
+    scene = tmp_path / "scene"
+    names = small_beer(scene / "images", range(0, 12, 2))
+    before = digest(scene / "images")
+    script = Path(__file__).resolve().parents[2] / "scripts" / "imgs2poses.py"
+    proc = subprocess.run([sys.executable, str(script), str(scene), "--match_type", "sequential_matcher"],
+                          capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    assert digest(scene / "images") == before
+    rows = np.load(scene / "poses_bounds.npy")
+    assert rows.shape == (6, 17)
+    np.testing.assert_allclose(rows[:, 4], 640) and np.testing.assert_allclose(rows[:, 9], 360)
+    assert colmap.read_sparse_model(scene / "sparse" / "0")[0] == names
