@@ -287,6 +287,7 @@ MIN_PHOTOS = 5  # below this SfM has nothing to triangulate from; refused before
 MIN_REGISTERED_FRACTION = 0.6  # fewer registered than this (or fewer than MIN_PHOTOS): stop
 FEW_PHOTOS_WARNING = 20  # fewer registered than this: a warning, NeRF-style fits need more views
 FOLD_DEG = 60.0  # consecutive frames of a walk or a video never turn this much
+INIT_MIN_TRI_ANGLE = 4.0  # degrees; LLFF's value (COLMAP's default 16 fails on hand-held walks)
 SEQUENCE_FRACTION = 0.8  # this share of consecutive photos matching each other makes the set a sequence
 DOWNSCALES = (2, 4, 8)
 
@@ -441,7 +442,7 @@ def _sfm_map(a: dict) -> dict:
     import pycolmap
 
     opts = pycolmap.IncrementalPipelineOptions()
-    opts.mapper.init_min_tri_angle = a["init_min_tri_angle"]  # LLFF's 4 (default 16 fails on phone walks)
+    opts.mapper.init_min_tri_angle = a["init_min_tri_angle"]
     opts.multiple_models = True
     opts.min_model_size = 3  # report small separate models by name instead of silently dropping them
     opts.num_threads = a["num_threads"]
@@ -565,7 +566,7 @@ def _run_child(stage: str, args: dict, work: Path, total: int) -> dict:
                     bar.n = int(m.group(1)) if stage != "match" else min(int(m.group(1)), bar.total)
                 bar.refresh()
             elif line.startswith("RADIANCE "):
-                bar.write(line[len("RADIANCE "):].rstrip())
+                bar.write(line[len("RADIANCE "):].rstrip(), file=sys.stderr)
         rc = proc.wait()
         if rc != 0 or not result_path.exists():
             last = re.sub(r"^[IWEF]\d+ [\d:.]+ +\d+ \S+\] ", "", tail[-1]) if tail else ""
@@ -667,8 +668,6 @@ def run_poses(photos_dir, scene, opts: PosesOptions = PosesOptions()) -> PosesRe
     when nothing they depend on changed; ``opts.force`` starts over. Raises InputError on bad input
     (before any work where it can be told up front) and when too few photos register.
     """
-    import shutil
-
     photos_dir, scene = Path(photos_dir), Path(scene)
     if opts.matcher not in ("auto", "exhaustive", "sequential"):
         raise InputError(f"unknown matcher {opts.matcher!r}; use auto, exhaustive or sequential")
@@ -679,16 +678,46 @@ def run_poses(photos_dir, scene, opts: PosesOptions = PosesOptions()) -> PosesRe
     work = scene / "colmap"
     (work / "input").mkdir(parents=True, exist_ok=True)
     stages = _Stages(work)
-    names = [p.name for p in photos]
-    if in_place:
-        image_dir = photos_dir
-    else:
-        image_dir = work / "input"
+    image_dir = photos_dir if in_place else work / "input"
+    if not in_place:
         for p in photos:
             stage_working_copy(p, image_dir / p.name)
-    camera_model = "SIMPLE_PINHOLE" if in_place else "SIMPLE_RADIAL"
+    names = [p.name for p in photos]
     common = {"database": str(work / "database.db"), "image_dir": str(image_dir), "names": names,
               "num_threads": opts.num_threads}
+    key, matched, mapped = _sfm(photos, common, work, stages, opts, in_place, times)
+    models = mapped["models"]
+    best = models[0] if models else {"names": [], "points": 0, "reproj": float("nan"), "dir": ""}
+    _check_registered(photos_dir, names, best["names"], work / "log.txt")
+    key = stages.key(key, "undistort")
+    if stages.finished("undistort", key) is None or not (scene / "sparse" / "0" / "images.bin").exists():
+        _timed(times, "undistort", lambda: _undistort(best["dir"], image_dir, scene, work, in_place,
+                                                     opts.num_threads, len(best["names"])))
+        stages.mark("undistort", key, {})
+        stages.done.pop("write", None)
+    model = load_sparse_model(scene / "sparse" / "0")
+    rows = llff_poses_bounds(model)
+    key = stages.key(key, "write")
+    if stages.finished("write", key) is None or not (scene / "poses_bounds.npy").exists():
+        _timed(times, "write", lambda: _write_outputs(scene, model, rows))
+        stages.mark("write", key, {})
+    registered = set(model.names)
+    return PosesResult(scene, len(photos) + len(skipped), tuple(ignored), tuple(skipped), tuple(model.names),
+                       tuple(n for n in names if n not in registered), tuple(tuple(m["names"]) for m in models[1:]),
+                       matched["matcher"], int(len(model.points)), float(best["reproj"]), rows[:, 15:17].copy(),
+                       consecutive_rotation_jumps(model.cameras), tuple(times), in_place,
+                       float(matched.get("sequence_fraction", 0.0)))
+
+
+def _sfm(photos: list[Photo], common: dict, work: Path, stages: _Stages, opts: PosesOptions, in_place: bool,
+         times: list) -> tuple[str, dict, dict]:
+    """Features, matching and mapping, each reused when its fingerprint (inputs + settings) is unchanged.
+
+    Returns the mapping stage's fingerprint and the match and map stages' results."""
+    import shutil
+
+    n = len(photos)
+    camera_model = "SIMPLE_PINHOLE" if in_place else "SIMPLE_RADIAL"  # in place: images/ must fit as-is
     key = stages.key([(p.name, p.size, p.orientation, p.path.stat().st_size, p.path.stat().st_mtime_ns)
                       for p in photos], camera_model, opts.single_camera, opts.max_size, opts.max_features)
     if stages.finished("features", key) is None:
@@ -696,41 +725,24 @@ def run_poses(photos_dir, scene, opts: PosesOptions = PosesOptions()) -> PosesRe
             (work / f).unlink(missing_ok=True)
         res = _timed(times, "features", lambda: _run_child("features", {
             **common, "max_size": opts.max_size, "max_features": opts.max_features,
-            "camera_model": camera_model, "single_camera": opts.single_camera}, work, len(names)))
+            "camera_model": camera_model, "single_camera": opts.single_camera}, work, n))
         stages.mark("features", key, res)
-        stages.done.pop("match", None)
     key = stages.key(key, opts.matcher, opts.overlap)
     matched = stages.finished("match", key)
     if matched is None:
         matched = _timed(times, "match", lambda: _run_child("match", {
             **common, "matcher": opts.matcher, "overlap": opts.overlap, "min_inliers": 15,
-            "sequence_fraction": SEQUENCE_FRACTION}, work, len(names)))
+            "sequence_fraction": SEQUENCE_FRACTION}, work, n))
         stages.mark("match", key, matched)
-    key = stages.key(key, opts.seed, "init_min_tri_angle=4")
+    key = stages.key(key, opts.seed, INIT_MIN_TRI_ANGLE)
     mapped = stages.finished("map", key)
     if mapped is None:
         shutil.rmtree(work / "sparse", ignore_errors=True)
         mapped = _timed(times, "map", lambda: _run_child("map", {
-            **common, "out": str(work / "sparse"), "init_min_tri_angle": 4.0, "seed": opts.seed},
-            work, len(names)))
+            **common, "out": str(work / "sparse"), "init_min_tri_angle": INIT_MIN_TRI_ANGLE,
+            "seed": opts.seed}, work, n))
         stages.mark("map", key, mapped)
-    models = mapped["models"]
-    best = models[0] if models else {"names": [], "points": 0, "reproj": float("nan"), "dir": ""}
-    registered = best["names"]
-    unregistered = [n for n in names if n not in set(registered)]
-    _check_registered(photos_dir, names, registered, work / "log.txt")
-    key = stages.key(key, "undistort")
-    if stages.finished("undistort", key) is None or not (scene / "sparse" / "0" / "images.bin").exists():
-        _timed(times, "undistort", lambda: _undistort(best["dir"], image_dir, scene, work, in_place,
-                                                     common["num_threads"], len(registered)))
-        stages.mark("undistort", key, {})
-    model = load_sparse_model(scene / "sparse" / "0")
-    rows = _timed(times, "write", lambda: _write_outputs(scene, model, in_place))
-    others = [tuple(m["names"]) for m in models[1:]]
-    return PosesResult(scene, len(photos) + len(skipped), tuple(ignored), tuple(skipped), tuple(model.names),
-                       tuple(unregistered), tuple(others), matched["matcher"], int(len(model.points)),
-                       float(best["reproj"]), rows[:, 15:17].copy(), consecutive_rotation_jumps(model.cameras),
-                       tuple(times), in_place, float(matched.get("sequence_fraction", 0.0)))
+    return key, matched, mapped
 
 
 def _check_registered(photos_dir: Path, names: list[str], registered: list[str], log: Path) -> None:
@@ -768,12 +780,11 @@ def _undistort(model_dir: str, image_dir: Path, scene: Path, work: Path, in_plac
     shutil.rmtree(out)
 
 
-def _write_outputs(scene: Path, model: SparseModel, in_place: bool) -> np.ndarray:
-    """images_{2,4,8}, poses_bounds.npy and transforms.json from scene/sparse/0; returns the LLFF rows."""
+def _write_outputs(scene: Path, model: SparseModel, rows: np.ndarray) -> None:
+    """images_{2,4,8} (PNG), poses_bounds.npy (``rows``, (N, 17)) and transforms.json of ``model``."""
     import json
     import shutil
 
-    rows = llff_poses_bounds(model)
     for f in DOWNSCALES:
         shutil.rmtree(scene / f"images_{f}", ignore_errors=True)
         (scene / f"images_{f}").mkdir()
@@ -788,7 +799,6 @@ def _write_outputs(scene: Path, model: SparseModel, in_place: bool) -> np.ndarra
 
     meta = to_transforms(model.cameras, [f"images/{n}" for n in model.names])
     (scene / "transforms.json").write_text(json.dumps(meta, indent=1))
-    return rows
 
 
 def format_summary(r: PosesResult) -> str:
@@ -800,13 +810,15 @@ def format_summary(r: PosesResult) -> str:
              f"largest turn between consecutive photos: {r.jumps_deg.max() if len(r.jumps_deg) else 0:.1f} deg"]
     if r.skipped:
         lines.append("unreadable, skipped: " + ", ".join(n for n, _ in r.skipped))
-    if r.unregistered:
-        lines.append("not placed (left out of images/ and poses): " + ", ".join(r.unregistered))
-        if r.in_place:
-            lines.append("note: images/ is the input folder and keeps the photos not placed; images_2/4/8, "
-                         "poses_bounds.npy and transforms.json leave them out")
+    in_others = {n for names in r.other_models for n in names}
+    lost = [n for n in r.unregistered if n not in in_others]
+    if lost:
+        lines.append("not placed (left out of images/ and poses): " + ", ".join(lost))
+    if r.unregistered and r.in_place:
+        lines.append("note: images/ is the input folder and keeps the photos not placed; images_2/4/8, "
+                     "poses_bounds.npy and transforms.json leave them out")
     for k, others in enumerate(r.other_models):
-        lines.append(f"separate model {k + 1} (dropped, only the largest is kept): " + ", ".join(others))
+        lines.append(f"separate model {k + 1} (left out: only the largest model is kept): " + ", ".join(others))
     for a, b, d in (r.folds() if r.is_sequence else []):  # unordered sets may turn anywhere
         lines.append(f"warning: {a} -> {b} turns {d:.0f} deg, but consecutive frames overlap: the model is "
                      f"probably folded (a symmetric scene)" + ("" if r.matcher == "sequential" else

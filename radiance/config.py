@@ -25,7 +25,7 @@ class FieldConfig:
     hidden: int = 64
     layers: int = 2
     view_freqs: int = 4
-    alpha_init: float = 1e-4
+    alpha_init: float = 1e-2
 
 
 @dataclass
@@ -85,8 +85,8 @@ class RunConfig:
     @staticmethod
     def tiny() -> RunConfig:
         """Seconds-long fits of 32x32 scenes, for tests."""
-        return RunConfig(field=FieldConfig(grid_res=48, grid_res_start=24, features=6, hidden=32),
-                         fit=FitConfig(epochs=4, batch_rays=2048, upsample_epochs=(1.0,), occupancy_start=1.0,
+        return RunConfig(field=FieldConfig(grid_res=32, grid_res_start=16, features=6, hidden=32),
+                         fit=FitConfig(epochs=6, batch_rays=512, upsample_epochs=(2.0,), occupancy_start=2.0,
                                        occupancy_every=4),
                          render=RenderConfig(chunk_rays=8192, orbit_frames=8))
 

@@ -327,14 +327,15 @@ def fit(dataset: Dataset, cfg: RunConfig, run_dir: Path, resume: bool = False, p
         epoch += 1
         epoch_s = time.perf_counter() - t_epoch
         elapsed += epoch_s
-        save_checkpoint(checkpoint_path(run_dir, epoch), field, opt, epoch, step, elapsed)
         field.load(opt)
         value_psnr, value_ssim = evaluate_views(field, dataset, background_color(opt, background),
                                                 cfg.render.chunk_rays)
         last_psnr = value_psnr
         records.append(Metrics(epoch, value_psnr, value_ssim, loss_sum / rays_done, elapsed,
                                rays_done / epoch_s, samples_done / epoch_s, field.res))
+        # Metrics first: a kill between the two writes redoes this epoch, never loses its record.
         write_metrics(run_dir, records)
+        save_checkpoint(checkpoint_path(run_dir, epoch), field, opt, epoch, step, elapsed)
         bar.write(f"epoch {epoch:3d}  psnr {value_psnr:6.2f} dB  ssim {value_ssim:.4f}  loss {loss_sum / rays_done:.5f}"
                   f"  train {elapsed:7.1f} s  {rays_done / epoch_s / 1e3:.1f}k rays/s  grid {field.res}")
     bar.close()

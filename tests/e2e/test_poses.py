@@ -167,20 +167,25 @@ def test_too_few_registered_stops_and_names_failures(tmp_path):
 
 
 def test_separate_models_keep_the_largest_and_name_the_rest(tmp_path):
-    # 12 photos of the walk plus 6 mirrored ones: a mirror image is a view of the mirrored scene, which
-    # shares no consistent geometry with the real one, so the mirrored photos make a model of their own.
-    photos = tmp_path / "photos"
-    main = small_beer(photos, range(0, 24, 2), prefix="a_")
-    mirrored = small_beer(photos, range(0, 12, 2), prefix="b_")
-    from PIL import ImageOps
+    # 24 frames of the walk plus 12 renders of another scene (the upper orbit ring of `radiance synth
+    # table`, cropped to the same portrait size): two unconnected models; the walk is the larger one.
+    from radiance import backend
 
-    for n in mirrored:
-        with Image.open(photos / n) as im:
-            ImageOps.mirror(im).save(photos / n, quality=92)
+    backend.use_variant("cpu")
+    from radiance import synth
+
+    photos = tmp_path / "photos"
+    main = small_beer(photos, range(24), size=(270, 480), prefix="a_")
+    synth.synthesize("table", str(tmp_path / "synth"), views=24, test_views=0, res=480, spp=4, rig="orbit")
+    other = []
+    for p in sorted((tmp_path / "synth" / "images").glob("*.png"))[1::2]:
+        with Image.open(p) as im:
+            im.convert("RGB").crop((105, 0, 375, 480)).save(photos / f"b_{p.stem}.jpg", quality=92)
+        other.append(f"b_{p.stem}.jpg")
     r = colmap.run_poses(photos, tmp_path / "scene", colmap.PosesOptions(matcher="sequential"))
-    assert set(r.names) <= set(main) and len(r.names) >= 10
-    assert len(r.other_models) == 1 and set(r.other_models[0]) <= set(mirrored) and len(r.other_models[0]) >= 3
-    assert set(r.unregistered) == set(main + mirrored) - set(r.names)
+    assert set(r.names) <= set(main) and len(r.names) >= 22
+    assert len(r.other_models) == 1 and set(r.other_models[0]) <= set(other) and len(r.other_models[0]) >= 3
+    assert set(r.unregistered) == set(main + other) - set(r.names)
     summary = colmap.format_summary(r)
     assert "separate model 1" in summary and r.other_models[0][0] in summary
     assert sorted(p.name for p in (tmp_path / "scene" / "images").iterdir()) == list(r.names)

@@ -1,0 +1,142 @@
+"""Fitting and rendering a tiny Mitsuba scene end to end: quality, files, checkpoints, resume, kernels."""
+
+from __future__ import annotations
+
+import json
+import signal
+import subprocess
+import sys
+import time
+
+import drjit as dr
+import mitsuba as mi
+import numpy as np
+import pytest
+
+from radiance import fit as fitting
+from radiance.cli import main
+from radiance.dataset import load_dataset
+from radiance.evaluate import psnr
+from radiance.render import render_image
+
+SYNTH = ["--views", "8", "--test-views", "2", "--res", "32", "--spp", "16", "--seed", "3"]
+
+
+@pytest.fixture(scope="module")
+def data(tmp_path_factory):
+    out = tmp_path_factory.mktemp("fit") / "table"
+    assert main(["synth", "table", str(out), *SYNTH]) == 0
+    return out
+
+
+@pytest.fixture(scope="module")
+def run(data, tmp_path_factory):
+    out = tmp_path_factory.mktemp("fit") / "run"
+    assert main(["fit", str(data), "--out", str(out), "--preset", "tiny", "--no-progress"]) == 0
+    return out
+
+
+def test_fit_beats_mean_colour_by_a_wide_margin(data, run):
+    ds = load_dataset(data)
+    mean = ds.images[ds.train].reshape(-1, 3).mean(axis=0)
+    baseline = np.mean([psnr(np.broadcast_to(mean, ds.images[i].shape), ds.images[i]) for i in ds.test])
+    records = json.loads((run / "metrics.json").read_text())
+    assert [r["epoch"] for r in records] == list(range(1, 7))
+    assert {"epoch", "psnr", "ssim", "loss", "elapsed_s"} <= set(records[0])
+    assert records[-1]["psnr"] > baseline + 6, (records[-1]["psnr"], baseline)
+    assert records[-1]["loss"] < records[0]["loss"]
+    assert (run / "metrics.csv").read_text().startswith("epoch,psnr,ssim,loss,elapsed_s")
+    assert sorted(p.name for p in (run / "ckpt").iterdir()) == [f"epoch_{e:03d}.npz" for e in range(1, 7)]
+
+
+def test_checkpoint_round_trip_renders_the_same_image(data, run):
+    cfg, ds = fitting.load_run(run)
+    field, opt, bg = fitting.restore_run(run, cfg, ds, 6)
+    first = render_image(field, ds.cameras[ds.test[0]], bg, 4096)[0]
+    fitting.save_checkpoint(run / "copy.npz", field, opt, 6, 0, 0.0)
+    field2, _, bg2 = fitting.restore_run(run, cfg, ds, 6)  # a fresh field from the saved file
+    state = fitting.load_checkpoint(run / "copy.npz")
+    opt2 = fitting.restore(field2, state, cfg, fitting.resolve_background(cfg, ds))
+    field2.load(opt2)
+    second = render_image(field2, ds.cameras[ds.test[0]], bg2, 4096)[0]
+    assert first.std() > 0.05  # a real image, not the background alone
+    assert np.allclose(first, second, atol=1e-6)
+    (run / "copy.npz").unlink()
+
+
+def test_render_writes_every_file(run):
+    assert main(["render", str(run), "--frames", "4", "--no-progress"]) == 0
+    test = run / "render" / "test"
+    index = json.loads((test / "index.json").read_text())
+    assert index["epoch"] == 6 and len(index["views"]) == 2
+    for view in index["views"]:
+        assert view["source"].startswith("test_")
+        for key in ("image", "exr", "depth_exr", "depth_png", "error"):
+            assert (test / view[key]).stat().st_size > 0
+    assert (test / "metrics.csv").is_file() and "| mean |" in (test / "metrics.md").read_text()
+    import imageio.v3 as iio
+
+    assert iio.imread(run / "render" / "orbit.gif", index=None).shape[0] == 4
+
+
+def test_resume_after_a_kill_matches_the_uninterrupted_run(data, tmp_path):
+    whole = tmp_path / "whole"
+    assert main(["fit", str(data), "--out", str(whole), "--preset", "tiny", "--epochs", "3", "--no-progress"]) == 0
+    killed = tmp_path / "killed"
+    cmd = [sys.executable, "-m", "radiance.cli", "fit", str(data), "--out", str(killed), "--preset", "tiny",
+           "--epochs", "3", "--no-progress"]
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    deadline = time.time() + 120
+    while not (killed / "ckpt" / "epoch_001.npz").exists() and time.time() < deadline and proc.poll() is None:
+        time.sleep(0.05)
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    done = latest = fitting.latest_epoch(killed)
+    assert 1 <= done <= 3
+    for path in (killed / "ckpt").glob("epoch_*.npz"):
+        fitting.load_checkpoint(path)  # every visible checkpoint is whole
+    assert main(["fit", "--resume", str(killed), "--no-progress"]) == 0
+    records = json.loads((killed / "metrics.json").read_text())
+    reference = json.loads((whole / "metrics.json").read_text())
+    assert [r["epoch"] for r in records] == [1, 2, 3]
+    assert latest == done
+    for got, want in zip(records, reference):
+        assert got["psnr"] == pytest.approx(want["psnr"], abs=1e-3)
+        assert got["loss"] == pytest.approx(want["loss"], rel=1e-4)
+
+
+def test_bad_checkpoint_is_one_line_error(run, tmp_path, capsys):
+    broken = tmp_path / "broken"
+    (broken / "ckpt").mkdir(parents=True)
+    (broken / "config.json").write_text((run / "config.json").read_text())
+    (broken / "ckpt" / "epoch_001.npz").write_bytes(b"not a zip file")
+    assert main(["render", str(broken), "--no-progress"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "epoch_001.npz" in err and "corrupt" in err
+    assert main(["render", str(tmp_path / "nothing")]) == 2
+
+
+def test_steady_state_steps_compile_no_new_kernels(data):
+    cfg = fitting.RunConfig.tiny()
+    ds = load_dataset(data)
+    field = fitting.make_field(cfg, ds)
+    background = fitting.resolve_background(cfg, ds)
+    opt = fitting.make_optimizer(cfg, field.initial_params(), background)
+    rays = fitting.training_rays(ds)
+    perm = mi.UInt32(np.random.default_rng(0).permutation(rays.count).astype(np.uint32))
+
+    def step(i):
+        fitting.set_learning_rates(opt, cfg, i / 10)  # new rates each step, as in fit()
+        loss, _ = fitting.train_step(field, opt, rays, perm, 256 * i, 256, i, background, cfg)
+        return float(loss[0])
+
+    for i in range(3):
+        step(i)
+    dr.set_flag(dr.JitFlag.KernelHistory, True)
+    dr.kernel_history()
+    for i in range(3, 6):
+        step(i)
+    history = dr.kernel_history()
+    dr.set_flag(dr.JitFlag.KernelHistory, False)
+    compiled = [k for k in history if k["type"] == dr.KernelType.JIT and not k.get("cache_hit", True)]
+    assert history and not compiled

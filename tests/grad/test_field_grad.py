@@ -1,0 +1,77 @@
+"""Finite-difference checks of the gradients of grid lookups and of compositing."""
+
+import drjit as dr
+import mitsuba as mi
+import numpy as np
+import pytest
+
+from radiance.config import FieldConfig
+from radiance.field import VoxelField
+from radiance.render import composite_weights
+
+
+def small_field():
+    cfg = FieldConfig(grid_res=8, grid_res_start=8, features=4, hidden=16)
+    field = VoxelField(cfg, [-1, -1, -1], [1, 1, 1], seed=1)
+    rng = np.random.default_rng(0)
+    params = field.initial_params()
+    params["density"] = mi.TensorXf(rng.normal(0, 2, (8, 8, 8, 1)).astype(np.float32))
+    params["features"] = mi.TensorXf(rng.normal(0, 1, (8, 8, 8, 4)).astype(np.float32))
+    return field, params
+
+
+def density_sum(field, params, points):
+    field.load(params)
+    return dr.sum(field.sigma(points))
+
+
+@pytest.mark.parametrize("voxel", [(3, 4, 2), (4, 4, 4)])
+def test_density_lookup_gradient_matches_finite_differences(voxel):
+    field, params = small_field()
+    # Points within reach of the voxel's centre (z, y, x) -> (x, y, z), so float32 sums stay small.
+    centre = -1 + (np.array(voxel[::-1]) + 0.5) * 0.25
+    points = mi.Point3f((centre[:, None] + np.random.default_rng(1).uniform(-0.2, 0.2, (3, 16))).astype(np.float32))
+    dens = params["density"]
+    dr.enable_grad(dens)
+    params["density"] = dens
+    dr.backward(density_sum(field, params, points))
+    analytic = np.asarray(dens.grad)[voxel][0]
+    base = np.asarray(dr.detach(dens))
+    eps = 5e-2
+    values = []
+    for sign in (1, -1):
+        moved = base.copy()
+        moved[voxel] += sign * eps
+        values.append(float(density_sum(field, dict(params, density=mi.TensorXf(moved)), points)[0]))
+    numeric = (values[0] - values[1]) / (2 * eps)
+    assert analytic != 0
+    assert analytic == pytest.approx(numeric, rel=2e-2)
+
+
+def test_color_gradient_reaches_features():
+    field, params = small_field()
+    feats = params["features"]
+    dr.enable_grad(feats)
+    params["features"] = feats
+    field.load(params)
+    p = mi.Point3f(np.random.default_rng(2).uniform(-0.5, 0.5, (3, 32)).astype(np.float32))
+    d = dr.normalize(mi.Array3f(1, 0.2, 0.1)) + mi.Array3f(dr.zeros(mi.Float, 32))
+    dr.backward(dr.sum(dr.sum(field.color(p, d))))
+    assert np.abs(np.asarray(feats.grad)).sum() > 0
+
+
+def test_composite_weight_gradient_matches_finite_differences():
+    ray = mi.UInt32([0, 0, 0, 1, 1])
+    tau_np = np.array([0.3, 0.7, 0.2, 1.1, 0.4], dtype=np.float64)
+    coeff = np.array([0.2, 0.9, 0.4, 0.6, 0.1])
+
+    def value(t):
+        return float(dr.sum(composite_weights(ray, mi.Float(t.astype(np.float32)), 2) * mi.Float(coeff))[0])
+
+    tau = mi.Float(tau_np.astype(np.float32))
+    dr.enable_grad(tau)
+    dr.backward(dr.sum(composite_weights(ray, tau, 2) * mi.Float(coeff)))
+    analytic = np.asarray(tau.grad)
+    eps = 1e-3
+    numeric = [(value(tau_np + eps * e) - value(tau_np - eps * e)) / (2 * eps) for e in np.eye(5)]
+    assert analytic == pytest.approx(numeric, abs=2e-3)
