@@ -59,7 +59,8 @@ def check(scene: str, views: int, res: int, rig: str, work: Path, seed: int = 0,
     return {"views": len(list(photos.iterdir())), "registered": len(r.names),
             "median_rot_deg": float(np.median(rot)), "max_rot_deg": float(rot.max()),
             "median_centre_frac": float(np.median(centre) / dist), "max_centre_frac": float(centre.max() / dist),
-            "reproj_px": r.reproj_px, "seconds": dict(r.stage_seconds)}
+            "reproj_px": r.reproj_px, "seconds": dict(r.stage_seconds), "dropped": list(r.dropped),
+            "off_5deg": int((rot > 5).sum())}
 
 
 def main(argv=None) -> int:
@@ -85,7 +86,8 @@ def main(argv=None) -> int:
         ok &= good
         print(f"{scene:12s} registered {m['registered']}/{m['views']}  rotation median {m['median_rot_deg']:.3f} "
               f"max {m['max_rot_deg']:.3f} deg  centre median {100 * m['median_centre_frac']:.3f}% max "
-              f"{100 * m['max_centre_frac']:.3f}% of camera distance  reproj {m['reproj_px']:.2f} px  "
+              f"{100 * m['max_centre_frac']:.3f}% of camera spread  reproj {m['reproj_px']:.2f} px  "
+              f"off by >5 deg {m['off_5deg']}  dropped {m['dropped']}  "
               f"{'PASS' if good else 'FAIL'}", flush=True)
     return 0 if ok else 1
 

@@ -56,8 +56,8 @@ def main() -> None:
             synth.synthesize(name, f"{tmp}/ds", views=args.views, test_views=0, res=args.res, spp=args.spp)
             seconds, cpu = time.perf_counter() - t0, time.process_time() - c0
         spp = SCENES[name].spp if args.spp is None else args.spp
-        print(f"{name:8s} spp {spp:4d}  {args.views} views {args.res}x{args.res}: {seconds:6.1f} s wall, {cpu:6.1f} s CPU  "
-              f"seed-to-seed PSNR mean {np.mean(psnr):.2f} dB, min {np.min(psnr):.2f} dB", flush=True)
+        print(f"{name:8s} spp {spp:4d}  {args.views} views {args.res}x{args.res}: {seconds:6.1f} s wall, "
+              f"{cpu:6.1f} s CPU  seed-to-seed PSNR mean {np.mean(psnr):.2f} dB, min {np.min(psnr):.2f} dB", flush=True)
 
 
 if __name__ == "__main__":

@@ -38,7 +38,8 @@ def _add_synth(sub):
     p.add_argument("--views", type=int, default=100, help="training views (default 100)")
     p.add_argument("--test-views", type=int, default=None, help="held-out views (default views // 4)")
     p.add_argument("--res", type=int, default=200, help="image width and height in pixels (default 200)")
-    p.add_argument("--spp", type=int, default=None, help="samples per pixel (default: the scene's own)")
+    p.add_argument("--spp", type=int, default=None,
+                   help="samples per pixel, a power of 4 (4, 16, 64, 256...); default the scene's own (256)")
     p.add_argument("--rig", choices=["orbit", "hemisphere", "forward"], default="hemisphere")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--device", choices=["cpu", "cuda"], default="cpu")
@@ -71,7 +72,7 @@ def _add_poses(sub):
                    help="auto: sequential when consecutive photos overlap (frames of a walk or video), "
                         "else exhaustive (default auto)")
     p.add_argument("--max-size", type=int, default=None, metavar="PX",
-                   help="longest image side SIFT sees, in pixels (default 1600)")
+                   help="longest image side SIFT sees, in pixels (default 1024)")
     cam = p.add_mutually_exclusive_group()
     cam.add_argument("--single-camera", dest="single_camera", action="store_true", default=True,
                      help="one shared camera for all photos (default)")
@@ -184,8 +185,8 @@ def _add_demo(sub):
     p = sub.add_parser("demo", help="synthesize the default scene, fit it and render the orbit GIF")
     p.add_argument("--out", default="out/demo", help="folder for the dataset and the run (default out/demo)")
     p.add_argument("--scene", default="table")
-    p.add_argument("--epochs", type=int, default=10)
-    p.add_argument("--views", type=int, default=60)
+    p.add_argument("--epochs", type=int, default=8)
+    p.add_argument("--views", type=int, default=40)
     p.add_argument("--res", type=int, default=100)
 
 

@@ -260,16 +260,27 @@ def umeyama(src: np.ndarray, dst: np.ndarray) -> tuple[float, np.ndarray, np.nda
 
 def pose_errors(estimated: list[Camera], truth: list[Camera]) -> tuple[np.ndarray, np.ndarray, float]:
     """Per-camera rotation error (deg) and centre error (world units of ``truth``) after aligning
-    ``estimated`` to ``truth`` with the similarity that best maps the estimated centres onto the true
-    ones (Umeyama). Also returns the mean distance of the true cameras from their centroid, the scale
-    to quote centre errors against."""
+    ``estimated`` to ``truth`` with a similarity (Umeyama on the camera centres).
+
+    The alignment is refitted twice on the cameras whose centre error is within 3x the median (at least
+    1e-9 of the scale), so one misplaced camera cannot tilt the frame the others are scored in; every
+    camera's errors are still returned. Also returns the scale to quote centre errors against: the mean
+    distance of the true cameras from their centroid.
+    """
     c_est = np.stack([c.center for c in estimated])
     c_true = np.stack([c.center for c in truth])
-    s, r, t = umeyama(c_est, c_true)
-    centre_err = np.linalg.norm((s * c_est @ r.T + t) - c_true, axis=1)
+    scale = float(np.linalg.norm(c_true - c_true.mean(0), axis=1).mean())
+    keep = np.ones(len(c_est), dtype=bool)
+    for _ in range(3):
+        s, r, t = umeyama(c_est[keep], c_true[keep])
+        centre_err = np.linalg.norm((s * c_est @ r.T + t) - c_true, axis=1)
+        new_keep = centre_err <= max(3.0 * np.median(centre_err), 1e-9 * scale)
+        if new_keep.sum() < 3 or np.array_equal(new_keep, keep):
+            break
+        keep = new_keep
     rot_err = np.array([rotation_angle_deg(r @ e.world_from_cam[:3, :3], g.world_from_cam[:3, :3])
                         for e, g in zip(estimated, truth)])
-    return rot_err, centre_err, float(np.linalg.norm(c_true - c_true.mean(0), axis=1).mean())
+    return rot_err, centre_err, scale
 
 
 def align_and_score(estimated: dict[str, Camera], truth: dict[str, Camera]) -> tuple[np.ndarray, np.ndarray, float]:
@@ -288,6 +299,7 @@ MIN_REGISTERED_FRACTION = 0.6  # fewer registered than this (or fewer than MIN_P
 FEW_PHOTOS_WARNING = 20  # fewer registered than this: a warning, NeRF-style fits need more views
 FOLD_DEG = 60.0  # consecutive frames of a walk or a video never turn this much
 INIT_MIN_TRI_ANGLE = 4.0  # degrees; LLFF's value (COLMAP's default 16 fails on hand-held walks)
+UNRELIABLE_ERROR_RATIO = 3.0  # see _drop_unreliable
 SEQUENCE_FRACTION = 0.8  # this share of consecutive photos matching each other makes the set a sequence
 DOWNSCALES = (2, 4, 8)
 
@@ -416,8 +428,8 @@ def _consecutive_pairs_verified(database: str, names: list[str], min_inliers: in
 
 
 def _sfm_match(a: dict) -> dict:
-    """Sequential matching inside a window of ``overlap`` neighbours (no quadratic jumps, see
-    FOLD notes in run_poses), then exhaustive matching when the photos turn out not to be a sequence."""
+    """Sequential matching inside a window of ``overlap`` neighbours (no quadratic jumps: see "Matching
+    and folds" in the module docstring), then exhaustive matching when the photos are not a sequence."""
     import pycolmap
 
     matching = pycolmap.FeatureMatchingOptions()
@@ -451,12 +463,44 @@ def _sfm_map(a: dict) -> dict:
     out = Path(a["out"])
     out.mkdir(parents=True, exist_ok=True)
     recs = pycolmap.incremental_mapping(a["database"], a["image_dir"], str(out), options=opts)
+    dropped = []
+    if recs:
+        k, rec = max(recs.items(), key=lambda kv: kv[1].num_reg_images())
+        dropped = _drop_unreliable(rec)
+        if dropped:
+            rec.write_binary(str(out / str(k)))
     models = []
     for k, rec in sorted(recs.items()):
         names = sorted(im.name for im in rec.images.values() if im.has_pose)
         models.append({"dir": str(out / str(k)), "names": names, "points": rec.num_points3D(),
                        "reproj": float(rec.compute_mean_reprojection_error())})
-    return {"models": sorted(models, key=lambda m: -len(m["names"]))}
+    return {"models": sorted(models, key=lambda m: -len(m["names"])), "dropped": dropped}
+
+
+def _drop_unreliable(rec) -> list[str]:
+    """Deregister images the mapper placed on little, badly fitting evidence; returns their names.
+
+    Measured: a misplaced view (50-58 degrees off the truth, in a rendered orbit at 640 px) kept 0.13x
+    the median image's observations at 5.5x the median image's reprojection error; correctly placed
+    views of the beer walk and the renders stay within 1.7x the error (some at 0.2x the observations).
+    So: dropped when the median error is over UNRELIABLE_ERROR_RATIO x the typical one AND it keeps
+    under half the typical observations.
+    """
+    stats = {}
+    for im in rec.images.values():
+        if im.has_pose:
+            errs = [rec.points3D[p.point3D_id].error for p in im.points2D if p.has_point3D()]
+            stats[im.image_id] = (len(errs), float(np.median(errs)) if errs else np.inf)
+    if len(stats) < 3:
+        return []
+    obs_med = np.median([n for n, _ in stats.values()])
+    err_med = np.median([e for _, e in stats.values()])
+    bad = [i for i, (n, e) in stats.items() if e > UNRELIABLE_ERROR_RATIO * err_med and n < 0.5 * obs_med]
+    names = []
+    for i in bad:
+        names.append(rec.images[i].name)
+        rec.deregister_frame(rec.images[i].frame_id)
+    return sorted(names)
 
 
 def _sfm_undistort(a: dict) -> dict:
@@ -484,10 +528,18 @@ def _child_main(argv: list[str]) -> int:
 
 @dataclass(frozen=True)
 class PosesOptions:
-    """Settings of ``run_poses``. max_size: longest side (px) SIFT sees; overlap: sequential window."""
+    """Settings of ``run_poses``. max_size: longest side (px) SIFT sees; overlap: sequential window.
+
+    Defaults measured on the beer walk (benchmarks/poses_speed.py, 2 shared cores): every size from 640 to
+    1600 px registers all 71 frames without a fold when matching is sequential; the time falls from ~98 s
+    (1600) to ~67 s (1024), ~46 s (800) and ~32 s (640), while the poses drift from the full-resolution
+    solution by a median 0.35 deg / 0.6% (1024), 0.55 deg / 1.0% (800) and 0.72 deg / 1.5% (640). 1024 is
+    the fastest size that stays within the project's own accuracy bar (0.5 deg, 1%) of full resolution.
+    8192 features is COLMAP's default and rarely binds at 1024 px (4096 was no faster).
+    """
 
     matcher: str = "auto"  # auto | exhaustive | sequential
-    max_size: int = 1600
+    max_size: int = 1024
     max_features: int = 8192
     single_camera: bool = True
     force: bool = False
@@ -516,6 +568,7 @@ class PosesResult:
     stage_seconds: tuple[tuple[str, float], ...]
     in_place: bool = False  # photos were SCENE/images itself (scripts/imgs2poses.py): left untouched
     sequence_fraction: float = 0.0  # share of consecutive photos (by name) that matched each other
+    dropped: tuple[str, ...] = ()  # placed on too little, badly fitting evidence: left out as unreliable
 
     @property
     def is_sequence(self) -> bool:
@@ -537,12 +590,33 @@ PROGRESS = {  # glog line -> (done, total) for each stage's progress bar
 LABELS = {"features": "features", "match": "matching", "map": "mapping", "undistort": "undistortion"}
 
 
+class _bar:
+    """A tqdm bar on a terminal; elsewhere (a log file, CI) one plain line per stage when it ends."""
+
+    def __init__(self, total: int, label: str):
+        import time
+
+        from tqdm import tqdm
+
+        self.label, self.t0, self.plain = label, time.perf_counter(), not sys.stderr.isatty()
+        self.bar = tqdm(total=total, desc=f"{label:12s}", unit="img", dynamic_ncols=True, disable=self.plain)
+
+    def __enter__(self):
+        return self.bar
+
+    def __exit__(self, *exc):
+        import time
+
+        if self.plain and exc[0] is None:
+            _say(f"{self.label}: {self.bar.n}/{self.bar.total} images, {time.perf_counter() - self.t0:.1f} s")
+        self.bar.close()
+        return False
+
+
 def _run_child(stage: str, args: dict, work: Path, total: int) -> dict:
     """Run one SfM stage in a child process; glog goes to work/log.txt, a progress bar to the terminal."""
     import json
     import subprocess
-
-    from tqdm import tqdm
 
     args_path, result_path = work / f"{stage}.args.json", work / f"{stage}.result.json"
     args_path.write_text(json.dumps(args))
@@ -550,8 +624,7 @@ def _run_child(stage: str, args: dict, work: Path, total: int) -> dict:
     log_path = work / "log.txt"
     cmd = [sys.executable, "-m", "radiance.colmap", stage, str(args_path), str(result_path)]
     tail: list[str] = []
-    with open(log_path, "a") as log, tqdm(total=total, desc=f"{LABELS[stage]:12s}", unit="img",
-                                          leave=True, dynamic_ncols=True) as bar:
+    with open(log_path, "a") as log, _bar(total, LABELS[stage]) as bar:
         log.write(f"==== {stage}\n")
         proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
         for line in proc.stdout:
@@ -612,8 +685,6 @@ def _say(msg: str) -> None:
 
 def _prepare(photos_dir: Path, scene: Path, opts: PosesOptions):
     """Checks that need no work (folder, count, output writable), then decodes every photo."""
-    from tqdm import tqdm
-
     files, ignored = list_photo_files(photos_dir)
     check_writable(scene)
     in_place = photos_dir.resolve() == (scene / "images").resolve()
@@ -622,11 +693,14 @@ def _prepare(photos_dir: Path, scene: Path, opts: PosesOptions):
         raise InputError(f"{scene / 'images'} already exists and radiance poses did not write it; pick another "
                          f"--out, or pass {scene / 'images'} as PHOTOS to pose those photos in place")
     photos, skipped = [], []
-    for f in tqdm(files, desc=f"{'reading':12s}", unit="img", dynamic_ncols=True):
-        try:
-            photos.append(open_photo(f))
-        except (OSError, SyntaxError, ValueError) as exc:  # PIL: truncated/corrupt files
-            skipped.append((f.name, str(exc).split("\n")[0] or type(exc).__name__))
+    with _bar(len(files), "reading") as bar:
+        for i, f in enumerate(files):
+            try:
+                photos.append(open_photo(f))
+            except (OSError, SyntaxError, ValueError) as exc:  # PIL: truncated/corrupt files
+                skipped.append((f.name, str(exc).split("\n")[0] or type(exc).__name__))
+            bar.n = i + 1  # set, not update(): a disabled bar still counts for the plain line
+            bar.refresh()
     for name, why in skipped:
         _say(f"skipping {photos_dir / name}: unreadable ({why})")
     if len(photos) < MIN_PHOTOS:
@@ -706,7 +780,7 @@ def run_poses(photos_dir, scene, opts: PosesOptions = PosesOptions()) -> PosesRe
                        tuple(n for n in names if n not in registered), tuple(tuple(m["names"]) for m in models[1:]),
                        matched["matcher"], int(len(model.points)), float(best["reproj"]), rows[:, 15:17].copy(),
                        consecutive_rotation_jumps(model.cameras), tuple(times), in_place,
-                       float(matched.get("sequence_fraction", 0.0)))
+                       float(matched.get("sequence_fraction", 0.0)), tuple(mapped.get("dropped", ())))
 
 
 def _sfm(photos: list[Photo], common: dict, work: Path, stages: _Stages, opts: PosesOptions, in_place: bool,
@@ -734,7 +808,7 @@ def _sfm(photos: list[Photo], common: dict, work: Path, stages: _Stages, opts: P
             **common, "matcher": opts.matcher, "overlap": opts.overlap, "min_inliers": 15,
             "sequence_fraction": SEQUENCE_FRACTION}, work, n))
         stages.mark("match", key, matched)
-    key = stages.key(key, opts.seed, INIT_MIN_TRI_ANGLE)
+    key = stages.key(key, opts.seed, INIT_MIN_TRI_ANGLE, UNRELIABLE_ERROR_RATIO)
     mapped = stages.finished("map", key)
     if mapped is None:
         shutil.rmtree(work / "sparse", ignore_errors=True)
@@ -810,7 +884,9 @@ def format_summary(r: PosesResult) -> str:
              f"largest turn between consecutive photos: {r.jumps_deg.max() if len(r.jumps_deg) else 0:.1f} deg"]
     if r.skipped:
         lines.append("unreadable, skipped: " + ", ".join(n for n, _ in r.skipped))
-    in_others = {n for names in r.other_models for n in names}
+    in_others = {n for names in r.other_models for n in names} | set(r.dropped)
+    if r.dropped:
+        lines.append("placed unreliably (few, badly fitting points), left out: " + ", ".join(r.dropped))
     lost = [n for n in r.unregistered if n not in in_others]
     if lost:
         lines.append("not placed (left out of images/ and poses): " + ", ".join(lost))

@@ -22,10 +22,10 @@ class FieldConfig:
     grid_res: int = 160
     grid_res_start: int = 64
     features: int = 12
-    hidden: int = 64
+    hidden: int = 32
     layers: int = 2
     view_freqs: int = 4
-    alpha_init: float = 1e-2
+    alpha_init: float = 1e-3
 
 
 @dataclass
@@ -47,7 +47,7 @@ class FitConfig:
     tv_weight: float = 0.0
     upsample_epochs: tuple[float, ...] = (0.25, 0.5)
     step_ratio: float = 0.5
-    weight_threshold: float = 1e-4
+    weight_threshold: float = 1e-3
     occupancy_threshold: float = 1e-3
     occupancy_every: int = 16
     occupancy_start: float = 0.1
@@ -85,9 +85,9 @@ class RunConfig:
     @staticmethod
     def tiny() -> RunConfig:
         """Seconds-long fits of 32x32 scenes, for tests."""
-        return RunConfig(field=FieldConfig(grid_res=32, grid_res_start=16, features=6, hidden=32),
+        return RunConfig(field=FieldConfig(grid_res=32, grid_res_start=16, features=6, hidden=32, alpha_init=1e-2),
                          fit=FitConfig(epochs=6, batch_rays=512, upsample_epochs=(2.0,), occupancy_start=2.0,
-                                       occupancy_every=4),
+                                       occupancy_every=4, weight_threshold=1e-4),
                          render=RenderConfig(chunk_rays=8192, orbit_frames=8))
 
     def to_json(self) -> str:

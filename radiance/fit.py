@@ -94,7 +94,7 @@ def resolve_background(cfg: RunConfig, dataset: Dataset) -> str | tuple[float, f
     named = {"white": (1.0, 1.0, 1.0), "black": (0.0, 0.0, 0.0)}
     choice = cfg.fit.background
     if choice == "auto":
-        own = getattr(dataset, "background", None)
+        own = dataset.background
         return tuple(float(c) for c in own) if own is not None else "learned"
     if choice == "learned":
         return "learned"

@@ -8,7 +8,10 @@ Output folder layout (dataset.py reads exactly this):
 - ``poses_bounds.npy``: (N, 17) LLFF rows of all views in sorted file-name order (test_* before train_*),
   near/far the 0.1 / 99.9 percentiles of each view's depth, as LLFF's imgs2poses does;
 - ``transforms.json`` (all views, same order), ``transforms_train.json``, ``transforms_test.json``;
-- ``manifest.json``: scene, rig, seed, size, spp, integrator, world bbox, sRGB background, split names.
+- ``manifest.json``: scene, description, rig, seed, width, height, spp, integrator (Mitsuba dict), sampler,
+  bbox [[minx, miny, minz], [maxx, maxy, maxz]] (world), background [r, g, b] (sRGB in [0, 1]), train and
+  test (PNG file names, e.g. "train_000.png"), radiance_version. An existing OUT is replaced only when it
+  is empty or holds an earlier synth dataset (a manifest.json).
 
 The same arguments give byte-identical files: the rig's numpy RNG and each view's Mitsuba sampler seed
 derive from ``seed``. Everything is written to a temporary sibling folder renamed into place at the end.
@@ -210,7 +213,8 @@ def make_views(spec, rig: str, n_train: int, n_test: int, res: int, seed: int) -
     for split, n in (("train", n_train), ("test", n_test)):
         width = max(3, len(str(n - 1)))  # zero-padded so file-name order is view order
         for i, pose in enumerate(rig_poses(rig, n, spec.camera_distance, spec.target, split, seed)):
-            views[f"{split}_{i:0{width}d}"] = (Camera(pose, f, f, res / 2, res / 2, res, res), view_seed(seed, split, i))
+            cam = Camera(pose, f, f, res / 2, res / 2, res, res)
+            views[f"{split}_{i:0{width}d}"] = (cam, view_seed(seed, split, i))
     return views
 
 
@@ -226,8 +230,8 @@ def check_args(scene: str, views: int, test_views: int, res: int, spp: int | Non
         raise InputError(f"need --views >= 1 and --test-views >= 0, got {views} and {test_views}")
     if res < 8:
         raise InputError(f"--res must be at least 8 pixels, got {res}")
-    if spp is not None and (spp < 1 or 4 ** round(math.log(spp, 4)) != spp):
-        raise InputError(f"--spp must be a power of 4 (1, 4, 16, 64, 256, 1024) for the {SAMPLER} sampler, got {spp}")
+    if spp is not None and (spp < 4 or 4 ** round(math.log(spp, 4)) != spp):
+        raise InputError(f"--spp must be a power of 4 (4, 16, 64, 256, 1024) for the {SAMPLER} sampler, got {spp}")
     return SCENES[scene]
 
 
@@ -261,8 +265,9 @@ def synthesize(scene: str, out, views: int = 100, test_views: int = 25, res: int
     """Render a dataset of built-in ``scene`` into folder ``out`` (layout in the module docstring).
 
     views, test_views: training and held-out view counts; res: image width = height (pixels);
-    spp: samples per pixel (a power of 4; None = the scene's default); rig: orbit, hemisphere or forward;
-    seed: seeds the rig's poses and the renders. Returns the folder. Raises InputError on bad arguments.
+    spp: samples per pixel (a power of 4, at least 4; None = the scene's default);
+    rig: orbit, hemisphere or forward; seed: seeds the rig's poses and the renders.
+    Returns the folder. Raises InputError on bad arguments or an unwritable ``out``.
     """
     import mitsuba as mi
     from tqdm import tqdm

@@ -140,3 +140,12 @@ def test_steady_state_steps_compile_no_new_kernels(data):
     dr.set_flag(dr.JitFlag.KernelHistory, False)
     compiled = [k for k in history if k["type"] == dr.KernelType.JIT and not k.get("cache_hit", True)]
     assert history and not compiled
+
+
+def test_course_scripts_wrap_the_cli(run):
+    root = __import__("pathlib").Path(__file__).resolve().parents[2]
+    done = subprocess.run([sys.executable, str(root / "scripts" / "eval.py"), str(run), "--no-orbit", "--no-progress"],
+                          capture_output=True, text=True)
+    assert done.returncode == 0 and "renders written to" in done.stdout
+    done = subprocess.run([sys.executable, str(root / "scripts" / "fit.py")], capture_output=True, text=True)
+    assert done.returncode == 2 and len(done.stderr.strip().splitlines()) == 1

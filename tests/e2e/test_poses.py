@@ -113,7 +113,7 @@ def test_rerun_reuses_stages_and_force_restarts(poses_run):
     root, photos, scene, names, *_ = poses_run
     opts = colmap.PosesOptions(matcher="sequential")
     again = colmap.run_poses(photos, scene, opts)
-    assert [s for s, _ in again.stage_seconds] == ["read", "write"]
+    assert [s for s, _ in again.stage_seconds] == ["read"]  # nothing changed: every stage reused
     assert again.names == tuple(names) and again.skipped[0][0] == "broken.jpg"
     assert again.ignored == ("notes.txt",)
     from dataclasses import replace

@@ -106,7 +106,7 @@ def test_same_seed_same_bytes(dataset, tmp_path):
 
 def test_rerun_replaces_dataset_and_seed_changes_images(dataset, tmp_path):
     out = tmp_path / "ds"
-    args = ["synth", "table", str(out), "--views", "1", "--test-views", "0", "--res", "16", "--spp", "1"]
+    args = ["synth", "table", str(out), "--views", "1", "--test-views", "0", "--res", "16", "--spp", "4"]
     assert main([*args, "--seed", "1"]) == 0
     first = (out / "images" / "train_000.png").read_bytes()
     assert main([*args, "--seed", "2"]) == 0  # an earlier synth dataset is replaced
@@ -155,7 +155,17 @@ def test_scenes_fit_their_bounding_boxes():
         bbox = mi.load_dict(spec.build()).bbox()
         lo, hi = np.asarray(spec.bbox)
         assert np.all(np.array(bbox.min) >= lo - 1e-4) and np.all(np.array(bbox.max) <= hi + 1e-4), spec.name
-        assert np.all(hi - lo <= 2.0 + 1e-6) and spec.spp == 4 ** round(math.log(spec.spp, 4))
+        assert np.all(hi - lo <= 2.0 + 1e-6) and spec.spp >= 4 and spec.spp == 4 ** round(math.log(spec.spp, 4))
+
+
+def test_scenes_background_is_the_recorded_colour():
+    # A camera above the scene looking up sees only the environment: the recorded sRGB background.
+    for spec in SCENES.values():
+        cam = Camera(camera.look_at([0, 0, 3], [0, 0, 10], up=[0, 1, 0]), 8.0, 8.0, 4.0, 4.0, 8, 8)
+        scene = synth.load_scene(spec, cam, 4)
+        img = synth.render_view(scene, mi.traverse(scene), cam, seed=0)
+        expected = np.broadcast_to(np.round(np.asarray(spec.background) * 255), img.shape)
+        np.testing.assert_array_equal(synth.srgb8(img), expected, spec.name)
 
 
 def test_list_names_the_scenes(capsys):
@@ -167,6 +177,7 @@ def test_list_names_the_scenes(capsys):
 @pytest.mark.parametrize("argv,message", [
     (["synth", "nosuchscene", "OUT"], "table, glossy, thin"),
     (["synth", "table", "OUT", "--spp", "100"], "power of 4"),
+    (["synth", "table", "OUT", "--spp", "1"], "power of 4"),
     (["synth", "table", "OUT", "--views", "0"], "--views"),
     (["synth", "table"], "SCENE and OUT"),
 ])
@@ -194,7 +205,7 @@ def test_failure_leaves_no_partial_dataset(tmp_path, monkeypatch):
     monkeypatch.setattr(synth, "write_metadata", boom)
     with pytest.raises(RuntimeError, match="disk full"):
         main(["synth", "table", str(tmp_path / "ds"), "--views", "1", "--test-views", "0", "--res", "8",
-              "--spp", "1"])
+              "--spp", "4"])
     assert list(tmp_path.iterdir()) == []
 
 

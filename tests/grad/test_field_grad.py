@@ -75,3 +75,14 @@ def test_composite_weight_gradient_matches_finite_differences():
     eps = 1e-3
     numeric = [(value(tau_np + eps * e) - value(tau_np - eps * e)) / (2 * eps) for e in np.eye(5)]
     assert analytic == pytest.approx(numeric, abs=2e-3)
+
+
+def test_total_variation_of_a_single_spike():
+    # One voxel raised by 1 in an 8^3 grid: 6 neighbouring pairs differ by 1, out of 3 * 8^3 terms.
+    field, params = small_field()
+    spike = np.zeros((8, 8, 8, 1), dtype=np.float32)
+    spike[4, 4, 4] = 1.0
+    params["density"] = mi.TensorXf(spike)
+    assert float(field.tv_loss(params)[0]) == pytest.approx(6 / (3 * 8**3))
+    params["density"] = mi.TensorXf(np.full((8, 8, 8, 1), 3.0, dtype=np.float32))
+    assert float(field.tv_loss(params)[0]) == 0.0

@@ -219,3 +219,34 @@ def test_working_copy_turns_exif_rotated_photo_upright_and_leaves_input(tmp_path
     up = np.asarray(Image.open(dst))
     np.testing.assert_array_equal(up, np.rot90(pixels, k=-1))  # clockwise turn
     assert src.read_bytes() == before
+
+
+def test_pose_errors_alignment_ignores_one_misplaced_camera():
+    from radiance.camera import Camera, look_at, orbit_poses
+
+    truth = [Camera(p, 50, 50, 32, 32, 64, 64) for p in orbit_poses([0, 0, 0], 3.0, 30.0, 12)]
+    est = list(truth)
+    est[4] = Camera(look_at([0.5, -2.0, 3.5], [0, 0, 0]), 50, 50, 32, 32, 64, 64)  # badly misplaced
+    rot, centre, _ = colmap.pose_errors(est, truth)
+    good = np.arange(12) != 4
+    assert rot[good].max() < 1e-6 and centre[good].max() < 1e-9
+    assert rot[4] > 10 and centre[4] > 1
+
+
+def _result(jumps, fraction, matcher="sequential"):
+    from pathlib import Path
+
+    names = tuple(f"{k:04d}.jpg" for k in range(len(jumps) + 1))
+    return colmap.PosesResult(Path("scene"), len(names), (), (), names, (), (), matcher, 100, 0.5,
+                              np.ones((len(names), 2)), np.asarray(jumps, dtype=float), (("map", 1.0),),
+                              sequence_fraction=fraction)
+
+
+def test_summary_warns_of_folds_only_in_sequences():
+    folded = _result([9.0, 175.0, 8.0] + [9.0] * 20, fraction=1.0, matcher="exhaustive")
+    assert folded.folds() == [("0001.jpg", "0002.jpg", 175.0)]
+    text = colmap.format_summary(folded)
+    assert "warning: 0001.jpg -> 0002.jpg turns 175 deg" in text and "--matcher sequential" in text
+    unordered = _result([9.0, 175.0, 8.0] + [9.0] * 20, fraction=0.3, matcher="exhaustive")
+    assert "turns" not in colmap.format_summary(unordered)
+    assert "warning" not in colmap.format_summary(_result([9.0] * 23, fraction=1.0))

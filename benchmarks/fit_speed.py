@@ -1,0 +1,61 @@
+"""Fit scene (1) `table` at 200x200 (100 training + 25 held-out views) and print speed and quality.
+
+Prints held-out PSNR after each epoch with the training wall time, the time to first reach 25, 28 and
+30 dB, training rays and samples per second, and peak memory. Usage:
+
+    .venv/bin/python benchmarks/fit_speed.py [--epochs 20] [--data out/bench/table200] [--preset default]
+"""
+
+from __future__ import annotations
+
+import argparse
+import resource
+import shutil
+import sys
+import time
+from pathlib import Path
+
+from radiance.cli import main as radiance
+
+
+def parse() -> argparse.Namespace:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--data", default="out/bench/table200", help="dataset folder (rendered if missing)")
+    p.add_argument("--run", default="out/bench/fit_speed", help="run folder (replaced)")
+    p.add_argument("--scene", default="table")
+    p.add_argument("--epochs", type=int, default=20)
+    p.add_argument("--preset", default="default", choices=["default", "tiny"])
+    return p.parse_args()
+
+
+def main() -> int:
+    args = parse()
+    data, run = Path(args.data), Path(args.run)
+    if not (data / "manifest.json").is_file():
+        t0 = time.perf_counter()
+        if radiance(["synth", args.scene, str(data), "--views", "100", "--test-views", "25", "--res", "200"]):
+            return 1
+        print(f"synth: {time.perf_counter() - t0:.1f} s for 125 views at 200x200")
+    shutil.rmtree(run, ignore_errors=True)
+    t0 = time.perf_counter()
+    if radiance(["fit", str(data), "--out", str(run), "--epochs", str(args.epochs), "--preset", args.preset,
+                 "--no-progress"]):
+        return 1
+    wall = time.perf_counter() - t0
+    from radiance.fit import read_metrics
+
+    records = read_metrics(run)
+    print("\nepoch  psnr(dB)  ssim    train_s  rays/s    samples/s  grid")
+    for r in records:
+        print(f"{r.epoch:5d}  {r.psnr:8.2f}  {r.ssim:.4f}  {r.elapsed_s:7.1f}  {r.rays_per_s:8.0f}  "
+              f"{r.samples_per_s:9.0f}  {r.grid_res}")
+    for target in (25, 28, 30):
+        hit = next((r for r in records if r.psnr >= target), None)
+        print(f"time to {target} dB: " + (f"{hit.elapsed_s:.1f} s (epoch {hit.epoch})" if hit else "not reached"))
+    peak_gib = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 2**20
+    print(f"wall time with per-epoch evaluation: {wall:.1f} s; peak memory {peak_gib:.2f} GiB")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
