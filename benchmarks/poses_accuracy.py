@@ -4,7 +4,13 @@ align to the true cameras (Umeyama similarity) and print rotation and camera-cen
     .venv/bin/python benchmarks/poses_accuracy.py [--scene NAME] [--views 60] [--res 400] [--rig hemisphere]
 
 Pass: every view registers, median rotation error < 0.5 deg, median centre error < 1% of the camera
-distance (mean distance of the true cameras from their centroid).
+spread (mean distance of the true cameras from their centroid; no more than the camera-to-object
+distance, so this is the stricter reading of "1% of the camera distance").
+
+Measured 2026-12-12 (60 hemisphere views, 400 px, 16 spp, auto -> exhaustive matching, 2 shared cores):
+table 0.059 deg / 0.13%, glossy 0.088 deg / 0.24%: PASS; thin FAIL: all 60 register but the model is
+folded (a rotationally symmetric cage on a checkerboard disc; only 14 of 60 cameras fit one similarity),
+and on the orbit rig its 15-degree ring does not register (30 of 60).
 """
 
 from __future__ import annotations

@@ -196,7 +196,9 @@ def _cmd_demo(args) -> int:
     steps = []
     if not (data / "manifest.json").is_file():
         steps.append(["synth", args.scene, str(data), "--views", str(args.views), "--res", str(args.res)])
-    steps.append(["fit", str(data), "--out", str(run), "--epochs", str(args.epochs)])
+    # A 100-pixel dataset needs neither the default 160^3 grid nor its 16k-ray batches: more, smaller steps.
+    steps.append(["fit", str(data), "--out", str(run), "--epochs", str(args.epochs), "--grid-res", "96",
+                  "--batch-rays", "4096"])
     steps.append(["render", str(run)])
     for argv in steps:
         print("radiance " + " ".join(argv))

@@ -745,6 +745,8 @@ def run_poses(photos_dir, scene, opts: PosesOptions = PosesOptions()) -> PosesRe
     photos_dir, scene = Path(photos_dir), Path(scene)
     if opts.matcher not in ("auto", "exhaustive", "sequential"):
         raise InputError(f"unknown matcher {opts.matcher!r}; use auto, exhaustive or sequential")
+    if opts.max_size < 100:
+        raise InputError(f"--max-size {opts.max_size} is too small for SIFT; use 100 px or more (default 1024)")
     times: list[tuple[str, float]] = []
     photos, ignored, skipped, in_place = _timed(times, "read", lambda: _prepare(photos_dir, scene, opts))
     if opts.force:

@@ -37,6 +37,7 @@ class FitConfig:
     weight_threshold: samples whose compositing weight is below this skip the colour MLP.
     occupancy_threshold: a cell is empty when its (dilated) per-step opacity is below this.
     occupancy_every: steps between occupancy-grid refreshes; occupancy_start: epochs before the first.
+    distortion_weight: weight of mip-NeRF 360's distortion loss (concentrates each ray's weight).
     """
 
     epochs: int = 20
@@ -45,6 +46,7 @@ class FitConfig:
     lr_mlp: float = 1e-3
     lr_decay: float = 0.1
     tv_weight: float = 0.0
+    distortion_weight: float = 0.0
     upsample_epochs: tuple[float, ...] = (0.25, 0.5)
     step_ratio: float = 0.5
     weight_threshold: float = 1e-3

@@ -19,7 +19,7 @@ import numpy as np
 from scipy.ndimage import maximum_filter
 
 from radiance.config import FieldConfig
-from radiance.render import RayOutput, composite_weights, march, ray_sum, sigmoid, softplus
+from radiance.render import RayOutput, composite_weights, distortion, march, ray_sum, sigmoid, softplus
 
 MLP_KEY = "mlp.weights"
 
@@ -188,7 +188,9 @@ class VoxelField:
             c = self.color(dr.gather(mi.Array3f, p, sel), dr.gather(mi.Array3f, d, sel))
             rgb = ray_sum(dr.gather(mi.Float, w, sel) * c, ray_c, n_rays)
         rgb = rgb + (1.0 - opacity) * background
-        return RayOutput(rgb=rgb, opacity=opacity, depth=depth, n_density=n_density, n_color=n_color)
+        spread = distortion(s.ray, s.t / diag, w, step / diag, n_rays) if dr.grad_enabled(w) else None
+        return RayOutput(rgb=rgb, opacity=opacity, depth=depth, n_density=n_density, n_color=n_color,
+                         distortion=spread)
 
     def tv_loss(self, params) -> mi.Float:
         """Mean squared difference between neighbouring cells of the density grid (total variation)."""

@@ -263,18 +263,21 @@ def read_metrics(run_dir: Path) -> list[Metrics]:
 # ---------------------------------------------------------------- the loop
 
 def train_step(field, opt, rays: TrainRays, perm, start: int, n: int, step: int, background, cfg):
-    """One step on rays perm[start:start + n]; returns (loss Float, RayOutput)."""
+    """One step on rays perm[start:start + n]; returns (colour MSE Float, RayOutput)."""
     ids = dr.gather(mi.UInt32, perm, dr.opaque(mi.UInt32, start) + dr.arange(mi.UInt32, n))
     jitter = mi.sample_tea_float32(ids, dr.opaque(mi.UInt32, step))
     field.load(opt)
     out = field.render(dr.gather(mi.Array3f, rays.origins, ids), dr.gather(mi.Array3f, rays.dirs, ids), jitter,
                        background_color(opt, background))
-    loss = dr.mean(dr.squared_norm(out.rgb - dr.gather(mi.Array3f, rays.rgb, ids))) / 3.0
+    mse = dr.mean(dr.squared_norm(out.rgb - dr.gather(mi.Array3f, rays.rgb, ids))) / 3.0
+    loss = mse
+    if cfg.fit.distortion_weight > 0 and out.distortion is not None:
+        loss = loss + cfg.fit.distortion_weight * out.distortion
     if cfg.fit.tv_weight > 0:
         loss = loss + cfg.fit.tv_weight * field.tv_loss(opt)
     dr.backward(loss, flags=dr.ADFlag.Default | dr.ADFlag.AllowNoGrad)  # a batch may miss the box
     opt.step()
-    return loss, out
+    return dr.detach(mse), out
 
 
 def fit(dataset: Dataset, cfg: RunConfig, run_dir: Path, resume: bool = False, progress: bool = True) -> FitResult:

@@ -24,6 +24,7 @@ class RayOutput:
     rgb: Array3f (n_rays,) composited colour; opacity: Float (n_rays,) in [0, 1];
     depth: Float (n_rays,) weight-summed distance along the ray (world units), not normalised by opacity;
     n_density, n_color: samples that reached the density lookup and the colour decoder (Python ints).
+    distortion: Float (1,) mean distortion loss of the batch (t in box diagonals), when gradients are on.
     """
 
     rgb: mi.Array3f
@@ -31,6 +32,7 @@ class RayOutput:
     depth: mi.Float
     n_density: int
     n_color: int
+    distortion: mi.Float | None = None
 
 
 @dataclass
@@ -81,19 +83,38 @@ def march(origins, dirs, box_min, box_max, step: float, max_samples: int, jitter
     return Samples(ray=ray, t=t)
 
 
+def ray_starts(ray: mi.UInt32, n_rays: int) -> mi.UInt32:
+    """Index of the first sample of each sample's ray (UInt32 (n,)), for segmented sums."""
+    counts = dr.zeros(mi.UInt32, n_rays)
+    dr.scatter_reduce(dr.ReduceOp.Add, counts, 1, ray)
+    return dr.gather(mi.UInt32, dr.prefix_sum(counts), ray)  # exclusive prefix sum: first index per ray
+
+
+def sum_before(values: mi.Float, starts: mi.UInt32) -> mi.Float:
+    """Per sample, the sum of ``values`` over the earlier samples of its ray (exclusive, differentiable)."""
+    before = dr.prefix_sum(mi.Float64(values))  # exclusive, over the whole batch
+    return mi.Float(before - dr.gather(mi.Float64, before, starts))
+
+
 def composite_weights(ray: mi.UInt32, tau: mi.Float, n_rays: int) -> mi.Float:
     """Compositing weights w_i = T_i (1 - exp(-tau_i)) of flat samples in ray order.
 
     ray: UInt32 (n,) ray index of each sample, non-decreasing; tau: Float (n,) optical depth of each
     sample's segment (density x step, >= 0). T_i = exp(-sum of tau over the earlier samples of its ray).
     """
-    before = dr.prefix_sum(mi.Float64(tau))  # exclusive, over the whole batch
-    counts = dr.zeros(mi.UInt32, n_rays)
-    dr.scatter_reduce(dr.ReduceOp.Add, counts, 1, ray)
-    first = dr.prefix_sum(counts)  # index of each ray's first sample
-    start = dr.gather(mi.Float64, before, dr.gather(mi.UInt32, first, ray))
-    transmittance = dr.exp(-mi.Float(before - start))
-    return transmittance * (1.0 - dr.exp(-tau))
+    return dr.exp(-sum_before(tau, ray_starts(ray, n_rays))) * (1.0 - dr.exp(-tau))
+
+
+def distortion(ray: mi.UInt32, t: mi.Float, w: mi.Float, step: float, n_rays: int) -> mi.Float:
+    """Mean over rays of mip-NeRF 360's distortion loss, in the units of ``t``.
+
+    sum_ij w_i w_j |t_i - t_j| + 1/3 sum_i w_i^2 step, in O(n) with prefix sums (samples sorted by t
+    within each ray): the double sum is 2 sum_i w_i (t_i W_i - U_i), W and U the sums of w and w t
+    over the earlier samples. Small when each ray's weight sits in one short interval (a surface).
+    """
+    starts = ray_starts(ray, n_rays)
+    pair = 2.0 * w * (t * sum_before(w, starts) - sum_before(w * t, starts))
+    return dr.sum(pair + w * w * (step / 3.0)) / n_rays
 
 
 def ray_sum(values, ray: mi.UInt32, n_rays: int):

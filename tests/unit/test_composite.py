@@ -7,7 +7,7 @@ import mitsuba as mi
 import numpy as np
 import pytest
 
-from radiance.render import composite_weights, ray_box, ray_sum
+from radiance.render import composite_weights, distortion, ray_box, ray_sum
 
 
 def reference_weights(tau_per_ray):
@@ -44,3 +44,17 @@ def test_ray_box_entry_exit():
     d = mi.Array3f([1, 0], [0, 0], [0, -1])
     t_in, t_out = ray_box(o, d, [-1, -1, -1], [1, 1, 1])
     assert np.asarray(t_in) == pytest.approx([2, 4]) and np.asarray(t_out) == pytest.approx([4, 6])
+
+
+def test_distortion_matches_the_double_sum():
+    rng = np.random.default_rng(5)
+    counts = [3, 0, 5]
+    t = [np.sort(rng.uniform(0, 1, c)) for c in counts]
+    w = [rng.uniform(0, 0.3, c) for c in counts]
+    step = 0.05
+    expected = sum((wi[:, None] * wi[None] * np.abs(ti[:, None] - ti[None])).sum() + (wi**2).sum() * step / 3
+                   for ti, wi in zip(t, w)) / len(counts)
+    ray = mi.UInt32(np.repeat(np.arange(3), counts).astype(np.uint32))
+    got = distortion(ray, mi.Float(np.concatenate(t).astype(np.float32)),
+                     mi.Float(np.concatenate(w).astype(np.float32)), step, 3)
+    assert float(got[0]) == pytest.approx(expected, rel=1e-5)
