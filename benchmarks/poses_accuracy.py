@@ -24,7 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
-from radiance import colmap
+from radiance import colmap, colmap_model
 from radiance.camera import from_transforms_frame
 
 MAX_ROT_DEG, MAX_CENTRE_FRAC = 0.5, 0.01
@@ -59,9 +59,9 @@ def check(scene: str, views: int, res: int, rig: str, work: Path, seed: int = 0,
     for p in synth_images(data):
         shutil.copyfile(p, photos / p.name)
     r = colmap.run_poses(photos, work / "scene", opts)
-    names, cams, _ = colmap.read_sparse_model(work / "scene" / "sparse" / "0")
+    names, cams, _ = colmap_model.read_sparse_model(work / "scene" / "sparse" / "0")
     est = dict(zip(names, cams))
-    rot, centre, dist = colmap.align_and_score(est, truth_cameras(data))
+    rot, centre, dist = colmap_model.align_and_score(est, truth_cameras(data))
     return {"views": len(list(photos.iterdir())), "registered": len(r.names),
             "median_rot_deg": float(np.median(rot)), "max_rot_deg": float(rot.max()),
             "median_centre_frac": float(np.median(centre) / dist), "max_centre_frac": float(centre.max() / dist),

@@ -19,7 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
-from radiance import colmap
+from radiance import colmap, colmap_model
 
 DEFAULT_CONFIGS = ["1600:8192:sequential", "1024:8192:sequential", "800:8192:sequential",
                    "640:8192:sequential", "800:4096:sequential", "1600:8192:exhaustive"]
@@ -43,10 +43,10 @@ def main(argv=None) -> int:
                 print(f"{cfg}: failed: {exc}", file=sys.stderr)
                 continue
             total = time.perf_counter() - t
-            names, cams, _ = colmap.read_sparse_model(Path(tmp) / "scene" / "sparse" / "0")
+            names, cams, _ = colmap_model.read_sparse_model(Path(tmp) / "scene" / "sparse" / "0")
         poses = dict(zip(names, cams))
         reference = poses if reference is None else reference
-        rot, centre, spread = colmap.align_and_score(poses, reference)
+        rot, centre, spread = colmap_model.align_and_score(poses, reference)
         st = dict(r.stage_seconds)
         line = (f"{cfg:24s} registered {len(r.names):3d}/{r.found}  max turn {r.jumps_deg.max():6.1f} deg  "
                 f"folds {len(r.folds())}  vs first: {np.median(rot):.2f} deg {100 * np.median(centre) / spread:.2f}%  "

@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import argparse
+import json
 import os
+import shutil
 import sys
 from pathlib import Path
 
@@ -94,17 +96,25 @@ def _cmd_poses(args) -> int:
     return 0
 
 
+def positive(text: str) -> int:
+    """argparse type: an integer >= 1."""
+    value = int(text)
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be a positive integer, got {text}")
+    return value
+
+
 def _add_fit(sub):
     p = sub.add_parser("fit", help="fit a voxel-grid radiance field to a dataset folder")
     p.add_argument("data", nargs="?", help="dataset folder (LLFF, transforms.json, COLMAP or synth)")
     p.add_argument("--out", help="run folder (checkpoints, metrics, config)")
     p.add_argument("--resume", metavar="RUN", help="continue an interrupted run from its last checkpoint")
     p.add_argument("--preset", choices=["default", "tiny"], default="default")
-    p.add_argument("--epochs", type=int, help="epochs to train (default 20); with --resume, the new total")
-    p.add_argument("--downscale", type=int, help="train on images reduced N times by area averaging")
-    p.add_argument("--holdout-every", type=int, help="hold out every Nth image (overrides the format's split)")
-    p.add_argument("--batch-rays", type=int, help="rays per step")
-    p.add_argument("--grid-res", type=int, help="final voxels along the box's longest axis")
+    p.add_argument("--epochs", type=positive, help="epochs to train (default 20); with --resume, the new total")
+    p.add_argument("--downscale", type=positive, help="train on images reduced N times by area averaging")
+    p.add_argument("--holdout-every", type=positive, help="hold out every Nth image (overrides the format's split)")
+    p.add_argument("--batch-rays", type=positive, help="rays per step")
+    p.add_argument("--grid-res", type=positive, help="final voxels along the box's longest axis")
     p.add_argument("--background", choices=["auto", "white", "black", "learned"])
     p.add_argument("--tv", type=float, help="total-variation weight on the density grid (sparse captures)")
     p.add_argument("--seed", type=int)
@@ -117,10 +127,16 @@ def _fit_config(args):
     from radiance.config import RunConfig
 
     if args.resume:
+        if args.data or args.out or args.preset != "default":
+            raise InputError("--resume RUN takes its data, folder and preset from RUN/config.json; drop DATA, "
+                             "--out and --preset")
         path = Path(args.resume) / "config.json"
         if not path.is_file():
             raise InputError(f"{path} is missing: nothing to resume in {args.resume}")
-        cfg = RunConfig.from_json(path.read_text())
+        try:
+            cfg = RunConfig.from_json(path.read_text())
+        except (ValueError, TypeError) as exc:
+            raise InputError(f"{path} is not a valid run config ({exc}); start a new run instead") from None
     else:
         if not args.data or not args.out:
             raise InputError("radiance fit needs DATA and --out RUN (or --resume RUN)")
@@ -145,7 +161,10 @@ def _cmd_fit(args) -> int:
     run_dir = Path(args.resume or args.out)
     backend.use_variant(cfg.device)
     from radiance.dataset import load_dataset
-    from radiance.fit import fit
+    from radiance.fit import fit, latest_epoch
+
+    if args.resume and cfg.fit.epochs < latest_epoch(run_dir):
+        raise InputError(f"{run_dir} already has {latest_epoch(run_dir)} epochs; --epochs must be at least that")
 
     check_writable(run_dir)
     dataset = load_dataset(cfg.data, downscale=cfg.downscale, holdout_every=cfg.holdout_every)
@@ -159,9 +178,9 @@ def _cmd_fit(args) -> int:
 def _add_render(sub):
     p = sub.add_parser("render", help="render a fitted run: held-out views, depth, errors, orbit GIF")
     p.add_argument("run", help="run folder written by radiance fit")
-    p.add_argument("--epoch", type=int, help="checkpoint epoch (default: the newest)")
+    p.add_argument("--epoch", type=positive, help="checkpoint epoch (default: the newest)")
     p.add_argument("--orbit", action=argparse.BooleanOptionalAction, default=True, help="render the orbit GIF")
-    p.add_argument("--frames", type=int, help="orbit frames (default 120)")
+    p.add_argument("--frames", type=positive, help="orbit frames (default 120)")
     p.add_argument("--device", choices=["cpu", "cuda"])
     p.add_argument("--no-progress", action="store_true")
 
@@ -194,9 +213,12 @@ def _cmd_demo(args) -> int:
     out = Path(args.out)
     data, run = out / "data", out / "run"
     steps = []
-    if not (data / "manifest.json").is_file():
+    manifest = json.loads((data / "manifest.json").read_text()) if (data / "manifest.json").is_file() else {}
+    if (manifest.get("scene"), manifest.get("width"), len(manifest.get("train", []))) != (args.scene, args.res,
+                                                                                           args.views):
         steps.append(["synth", args.scene, str(data), "--views", str(args.views), "--res", str(args.res)])
     # A 100-pixel dataset needs neither the default 160^3 grid nor its 16k-ray batches: more, smaller steps.
+    shutil.rmtree(run, ignore_errors=True)  # the demo always fits afresh
     steps.append(["fit", str(data), "--out", str(run), "--epochs", str(args.epochs), "--grid-res", "96",
                   "--batch-rays", "4096"])
     steps.append(["render", str(run)])

@@ -1,9 +1,7 @@
-"""Photos -> pycolmap -> list[Camera]: the only module that knows COLMAP.
+"""Photos -> pycolmap -> a posed scene folder: the only module that runs COLMAP.
 
-Reading a finished model (``read_sparse_model``, ``load_sparse_model``) is pure Python + numpy: it parses
-COLMAP's binary ``cameras.bin`` / ``images.bin`` / ``points3D.bin`` itself, so loaders never import
-pycolmap. COLMAP stores ``cam_from_world`` (x_cam = R @ x_world + t, OpenCV camera axes);
-``camera.from_colmap`` turns that into a Camera, and this is the only place the conversion happens.
+Reading the finished model and the pose math on it live in ``radiance.colmap_model`` (pure Python +
+numpy, never pycolmap, so loaders can import it).
 
 ``run_poses`` (``radiance poses PHOTOS --out SCENE``) runs structure-from-motion. Every pycolmap call runs
 in a child process (``python -m radiance.colmap STAGE ...``): glog's hundreds of lines go to
@@ -33,7 +31,6 @@ the photos of the others are named. Under 20 registered photos is a warning (fie
 from __future__ import annotations
 
 import re
-import struct
 import sys
 from dataclasses import dataclass
 from pathlib import Path
@@ -41,254 +38,8 @@ from pathlib import Path
 import PIL.Image  # noqa: F401  (TRAPS: Pillow must be imported before pycolmap, or the next PNG write aborts)
 import numpy as np
 
-from radiance.camera import Camera, from_colmap, to_llff_row
+from radiance.colmap_model import SparseModel, consecutive_rotation_jumps, llff_poses_bounds, load_sparse_model
 from radiance.errors import InputError
-
-# COLMAP camera model ids (src/colmap/sensor/models.h) of the pinhole models a Camera holds exactly.
-SIMPLE_PINHOLE, PINHOLE = 0, 1
-MODEL_NAMES = {0: "SIMPLE_PINHOLE", 1: "PINHOLE", 2: "SIMPLE_RADIAL", 3: "RADIAL", 4: "OPENCV",
-               5: "OPENCV_FISHEYE", 6: "FULL_OPENCV", 7: "FOV", 8: "SIMPLE_RADIAL_FISHEYE",
-               9: "RADIAL_FISHEYE", 10: "THIN_PRISM_FISHEYE", 11: "RAD_TAN_THIN_PRISM_FISHEYE"}
-NUM_PARAMS = {0: 3, 1: 4, 2: 4, 3: 5, 4: 8, 5: 8, 6: 12, 7: 5, 8: 4, 9: 5, 10: 12, 11: 16}
-
-
-# ---------------------------------------------------------------- reading a sparse model
-
-@dataclass(frozen=True)
-class SparseModel:
-    """A COLMAP sparse model, sorted by image name.
-
-    names: (N,) image names; cameras: (N,) pinhole Camera (OpenCV axes, world units) in that order.
-    points: (P, 3) float64 world points; point_errors: (P,) float64 reprojection error (pixels).
-    point_ids_per_image: (N,) int64 arrays of row indices into ``points`` that each image observes.
-    """
-
-    names: list[str]
-    cameras: list[Camera]
-    points: np.ndarray
-    point_errors: np.ndarray
-    point_ids_per_image: list[np.ndarray]
-
-
-class _Reader:
-    """Little-endian cursor over a COLMAP .bin file's bytes."""
-
-    def __init__(self, path: Path):
-        self.path, self.data, self.pos = path, path.read_bytes(), 0
-
-    def take(self, fmt: str):
-        size = struct.calcsize("<" + fmt)
-        if self.pos + size > len(self.data):
-            raise InputError(f"{self.path} is truncated; re-run `radiance poses --force` to rewrite it")
-        out = struct.unpack_from("<" + fmt, self.data, self.pos)
-        self.pos += size
-        return out
-
-    def array(self, dtype, count: int) -> np.ndarray:
-        dt = np.dtype(dtype)
-        end = self.pos + dt.itemsize * count
-        if end > len(self.data):
-            raise InputError(f"{self.path} is truncated; re-run `radiance poses --force` to rewrite it")
-        out = np.frombuffer(self.data, dtype=dt, count=count, offset=self.pos)
-        self.pos = end
-        return out
-
-    def cstring(self) -> str:
-        end = self.data.find(b"\0", self.pos)
-        if end < 0:
-            raise InputError(f"{self.path} is truncated; re-run `radiance poses --force` to rewrite it")
-        out = self.data[self.pos:end].decode("utf-8")
-        self.pos = end + 1
-        return out
-
-
-def _read_cameras_bin(path: Path) -> dict[int, tuple[int, int, int, np.ndarray]]:
-    """camera_id -> (model_id, width, height, params) from cameras.bin."""
-    r = _Reader(path)
-    (n,) = r.take("Q")
-    out = {}
-    for _ in range(n):
-        cam_id, model_id, w, h = r.take("iiQQ")
-        if model_id not in NUM_PARAMS:
-            raise InputError(f"{path}: unknown COLMAP camera model id {model_id}")
-        out[cam_id] = (model_id, w, h, r.array("<f8", NUM_PARAMS[model_id]).copy())
-    return out
-
-
-def _read_images_bin(path: Path) -> list[tuple[str, int, np.ndarray, np.ndarray, np.ndarray]]:
-    """(name, camera_id, qvec wxyz (4,), tvec (3,), observed point3D ids (K,) int64) per image."""
-    r = _Reader(path)
-    (n,) = r.take("Q")
-    out = []
-    rec = np.dtype([("x", "<f8"), ("y", "<f8"), ("id", "<i8")])
-    for _ in range(n):
-        _, qw, qx, qy, qz, tx, ty, tz, cam_id = r.take("i7di")
-        name = r.cstring()
-        (n2d,) = r.take("Q")
-        ids = r.array(rec, n2d)["id"]
-        out.append((name, cam_id, np.array([qw, qx, qy, qz]), np.array([tx, ty, tz]), ids[ids >= 0].copy()))
-    return out
-
-
-def _read_points_bin(path: Path) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(point ids (P,) int64, xyz (P, 3) float64, errors (P,) float64) from points3D.bin."""
-    r = _Reader(path)
-    (n,) = r.take("Q")
-    ids, xyz, err = np.empty(n, np.int64), np.empty((n, 3)), np.empty(n)
-    for i in range(n):
-        pid, x, y, z, _, _, _, e, track_len = r.take("Q3d3BdQ")
-        ids[i], xyz[i], err[i] = pid, (x, y, z), e
-        r.pos += 8 * track_len  # (image_id int32, point2D_idx int32) per observation
-    if r.pos > len(r.data):
-        raise InputError(f"{path} is truncated; re-run `radiance poses --force` to rewrite it")
-    return ids, xyz, err
-
-
-def quat_to_rotation(q_wxyz: np.ndarray) -> np.ndarray:
-    """(3, 3) rotation of a unit quaternion given as (w, x, y, z), COLMAP's order."""
-    w, x, y, z = np.asarray(q_wxyz, dtype=np.float64) / np.linalg.norm(q_wxyz)
-    return np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-                     [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-                     [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]])
-
-
-def _model_dir(sparse_dir) -> Path:
-    """The folder holding cameras.bin: ``sparse_dir`` itself, or its ``0/`` (SCENE/sparse -> sparse/0)."""
-    d = Path(sparse_dir)
-    for cand in (d, d / "0", d / "sparse" / "0"):
-        if all((cand / f).is_file() for f in ("cameras.bin", "images.bin", "points3D.bin")):
-            return cand
-    raise InputError(f"{d} holds no COLMAP model (cameras.bin, images.bin, points3D.bin); "
-                     f"make one with `radiance poses PHOTOS --out SCENE`")
-
-
-def load_sparse_model(sparse_dir) -> SparseModel:
-    """Everything ``poses_bounds`` needs from a COLMAP binary model; see SparseModel for shapes.
-
-    Only pinhole cameras (PINHOLE, SIMPLE_PINHOLE: what undistortion writes) are accepted; any other
-    model raises InputError naming the file and the fix.
-    """
-    d = _model_dir(sparse_dir)
-    cams = _read_cameras_bin(d / "cameras.bin")
-    images = sorted(_read_images_bin(d / "images.bin"), key=lambda im: im[0])
-    pids, xyz, err = _read_points_bin(d / "points3D.bin")
-    row_of = {int(p): i for i, p in enumerate(pids)}
-    names, cameras, per_image = [], [], []
-    for name, cam_id, q, t, ids in images:
-        if cam_id not in cams:
-            raise InputError(f"{d / 'images.bin'}: image {name} refers to missing camera {cam_id}")
-        model_id, w, h, p = cams[cam_id]
-        if model_id == SIMPLE_PINHOLE:
-            fx = fy = p[0]
-            cx, cy = p[1], p[2]
-        elif model_id == PINHOLE:
-            fx, fy, cx, cy = p
-        else:
-            raise InputError(f"{d / 'cameras.bin'} has a {MODEL_NAMES[model_id]} camera (lens distortion); "
-                             f"undistort it first: `radiance poses PHOTOS --out SCENE` writes PINHOLE cameras")
-        names.append(name)
-        cameras.append(from_colmap(quat_to_rotation(q), t, fx, fy, cx, cy, w, h))
-        per_image.append(np.unique(np.array([row_of[int(i)] for i in ids if int(i) in row_of], dtype=np.int64)))
-    return SparseModel(names, cameras, xyz, err, per_image)
-
-
-def read_sparse_model(sparse_dir) -> tuple[list[str], list[Camera], np.ndarray]:
-    """Image names (sorted), their pinhole Cameras and the (P, 3) float64 world points of a COLMAP model.
-
-    sparse_dir: the folder with cameras.bin/images.bin/points3D.bin (``SCENE/sparse/0``; ``SCENE/sparse``
-    and ``SCENE`` also work). Cameras: OpenCV axes, world units, PINHOLE/SIMPLE_PINHOLE intrinsics in
-    pixels. Raises InputError for a missing or truncated model, or a camera with lens distortion.
-    """
-    m = load_sparse_model(sparse_dir)
-    return m.names, m.cameras, m.points
-
-
-# ---------------------------------------------------------------- pure pose math
-
-def llff_poses_bounds(model: SparseModel) -> np.ndarray:
-    """(N, 17) float64 LLFF rows for ``model`` (its name order), as LLFF's imgs2poses.py defines them.
-
-    Each row is ``camera.to_llff_row``: the 3x5 [down, right, back | t | (H, W, focal)] camera-to-world,
-    then near/far = the 0.1 and 99.9 percentiles of the camera z-depths (world units along the camera's
-    forward axis) of the 3D points that image observes. An image that observes no point falls back to
-    all points in front of it (LLFF itself would crash there).
-    """
-    rows = []
-    for cam, ids in zip(model.cameras, model.point_ids_per_image):
-        pts = model.points[ids] if len(ids) else model.points
-        z = (pts - cam.center) @ cam.world_from_cam[:3, 2]
-        if not len(ids):
-            z = z[z > 0]
-        if not len(z):
-            raise InputError("the model has an image that sees no 3D point; re-run with more overlapping photos")
-        rows.append(to_llff_row(cam, float(np.percentile(z, 0.1)), float(np.percentile(z, 99.9))))
-    return np.stack(rows)
-
-
-def rotation_angle_deg(r_a: np.ndarray, r_b: np.ndarray) -> float:
-    """Angle in degrees of the relative rotation between two (3, 3) rotations."""
-    r = np.asarray(r_a).T @ np.asarray(r_b)
-    # atan2(sin, cos) stays accurate near 0 and 180 degrees, where arccos of the trace does not
-    sin = np.linalg.norm([r[2, 1] - r[1, 2], r[0, 2] - r[2, 0], r[1, 0] - r[0, 1]]) / 2.0
-    return float(np.degrees(np.arctan2(sin, (np.trace(r) - 1.0) / 2.0)))
-
-
-def consecutive_rotation_jumps(cameras: list[Camera]) -> np.ndarray:
-    """(N-1,) float64 degrees between each camera's orientation and the next one's (list order)."""
-    return np.array([rotation_angle_deg(a.world_from_cam[:3, :3], b.world_from_cam[:3, :3])
-                     for a, b in zip(cameras[:-1], cameras[1:])])
-
-
-def umeyama(src: np.ndarray, dst: np.ndarray) -> tuple[float, np.ndarray, np.ndarray]:
-    """Similarity (s, R (3, 3), t (3,)) minimising sum |dst - (s R src + t)|^2 (Umeyama 1991).
-
-    src, dst: (N, 3) float64 corresponding points, N >= 3 and not collinear.
-    """
-    src, dst = np.asarray(src, dtype=np.float64), np.asarray(dst, dtype=np.float64)
-    mu_s, mu_d = src.mean(0), dst.mean(0)
-    xs, xd = src - mu_s, dst - mu_d
-    cov = xd.T @ xs / len(src)
-    u, d, vt = np.linalg.svd(cov)
-    sign = np.eye(3)
-    if np.linalg.det(u) * np.linalg.det(vt) < 0:  # keep a proper rotation, not a reflection
-        sign[2, 2] = -1.0
-    r = u @ sign @ vt
-    var_s = (xs ** 2).sum() / len(src)
-    s = float(np.trace(np.diag(d) @ sign) / var_s)
-    return s, r, mu_d - s * r @ mu_s
-
-
-def pose_errors(estimated: list[Camera], truth: list[Camera]) -> tuple[np.ndarray, np.ndarray, float]:
-    """Per-camera rotation error (deg) and centre error (world units of ``truth``) after aligning
-    ``estimated`` to ``truth`` with a similarity (Umeyama on the camera centres).
-
-    The alignment is refitted twice on the cameras whose centre error is within 3x the median (at least
-    1e-9 of the scale), so one misplaced camera cannot tilt the frame the others are scored in; every
-    camera's errors are still returned. Also returns the scale to quote centre errors against: the mean
-    distance of the true cameras from their centroid.
-    """
-    c_est = np.stack([c.center for c in estimated])
-    c_true = np.stack([c.center for c in truth])
-    scale = float(np.linalg.norm(c_true - c_true.mean(0), axis=1).mean())
-    keep = np.ones(len(c_est), dtype=bool)
-    for _ in range(3):
-        s, r, t = umeyama(c_est[keep], c_true[keep])
-        centre_err = np.linalg.norm((s * c_est @ r.T + t) - c_true, axis=1)
-        new_keep = centre_err <= max(3.0 * np.median(centre_err), 1e-9 * scale)
-        if new_keep.sum() < 3 or np.array_equal(new_keep, keep):
-            break
-        keep = new_keep
-    rot_err = np.array([rotation_angle_deg(r @ e.world_from_cam[:3, :3], g.world_from_cam[:3, :3])
-                        for e, g in zip(estimated, truth)])
-    return rot_err, centre_err, scale
-
-
-def align_and_score(estimated: dict[str, Camera], truth: dict[str, Camera]) -> tuple[np.ndarray, np.ndarray, float]:
-    """``pose_errors`` over the photos both dicts name (name -> Camera); InputError under 3 in common."""
-    common = sorted(set(estimated) & set(truth))
-    if len(common) < 3:
-        raise InputError(f"only {len(common)} posed photos match ground-truth names; need 3 to align")
-    return pose_errors([estimated[n] for n in common], [truth[n] for n in common])
 
 
 # ---------------------------------------------------------------- photos in
@@ -523,7 +274,6 @@ def _child_main(argv: list[str]) -> int:
     return 0
 
 
-
 # ---------------------------------------------------------------- running the pipeline (user's process)
 
 @dataclass(frozen=True)
@@ -676,7 +426,6 @@ class _Stages:
 
         self.done[stage] = {"key": key, "result": result}
         self.path.write_text(json.dumps(self.done, indent=1))
-
 
 
 def _say(msg: str) -> None:

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import os
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -16,7 +17,8 @@ class FieldConfig:
     grid_res_start: the same at the start; the grid doubles in steps up to grid_res (coarse to fine).
     features: channels of the feature grid; hidden/layers: width and count of the decoder's hidden layers.
     view_freqs: positional-encoding frequencies of the viewing direction fed to the decoder.
-    alpha_init: opacity of one sample step in an untrained grid (sets the softplus shift; small = empty).
+    alpha_init: opacity of one first-resolution march step in an untrained grid (sets the softplus shift;
+        small = empty). Keep it above FitConfig.weight_threshold, or no sample reaches the colour MLP.
     """
 
     grid_res: int = 160
@@ -25,7 +27,7 @@ class FieldConfig:
     hidden: int = 32
     layers: int = 2
     view_freqs: int = 4
-    alpha_init: float = 1e-3
+    alpha_init: float = 4e-3
 
 
 @dataclass
@@ -87,7 +89,7 @@ class RunConfig:
     @staticmethod
     def tiny() -> RunConfig:
         """Seconds-long fits of 32x32 scenes, for tests."""
-        return RunConfig(field=FieldConfig(grid_res=32, grid_res_start=16, features=6, hidden=32, alpha_init=1e-2),
+        return RunConfig(field=FieldConfig(grid_res=32, grid_res_start=16, features=6, hidden=32, alpha_init=2e-2),
                          fit=FitConfig(epochs=6, batch_rays=512, upsample_epochs=(2.0,), occupancy_start=2.0,
                                        occupancy_every=4, weight_threshold=1e-4),
                          render=RenderConfig(chunk_rays=8192, orbit_frames=8))
@@ -108,4 +110,8 @@ class RunConfig:
         return RunConfig(**kwargs)
 
     def save(self, path: Path) -> None:
-        Path(path).write_text(self.to_json())
+        """Write as JSON atomically (temporary file, then rename)."""
+        path = Path(path)
+        tmp = path.with_name(f".{path.name}.tmp")
+        tmp.write_text(self.to_json())
+        os.replace(tmp, path)

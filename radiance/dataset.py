@@ -385,10 +385,10 @@ def _scan_llff(root: Path, downscale: int) -> _Plan:
 
 def _scan_colmap(root: Path, downscale: int) -> _Plan:
     """Plan of a COLMAP folder: a pinhole sparse model + images/; near/far from its points, as LLFF does."""
-    from radiance import colmap  # the only module that knows COLMAP (it reads the .bin files itself)
+    from radiance import colmap_model  # reads the .bin files itself (never pycolmap)
 
     sparse = _sparse_dir(root)
-    model = colmap.load_sparse_model(sparse)
+    model = colmap_model.load_sparse_model(sparse)
     if not model.names:
         raise InputError(f"{sparse}: the COLMAP model has no registered images; re-run `radiance poses`")
     folder = root / "images"
@@ -407,7 +407,7 @@ def _scan_colmap(root: Path, downscale: int) -> _Plan:
 
 
 def _point_bounds(cameras, points: np.ndarray, ids_per_image) -> np.ndarray | None:
-    """(N, 2) near/far per camera as LLFF's imgs2poses makes them (and colmap.llff_poses_bounds): the 0.1 and
+    """(N, 2) near/far per camera as LLFF's imgs2poses makes them (and colmap_model.llff_poses_bounds): the 0.1 and
     99.9 percentiles of the camera depths (world units) of the (P, 3) world points each image observes; all
     points in front of it when it observes none; None when the model has no such points."""
     out = np.empty((len(cameras), 2))

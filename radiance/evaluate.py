@@ -71,9 +71,10 @@ def orbit_cameras(cameras, center, n_frames: int, size: int = 0) -> list:
     offsets = np.stack([c.center for c in cameras]) - center
     dist = np.linalg.norm(offsets, axis=1)
     elevation = float(np.degrees(np.mean(np.arcsin(np.clip(offsets @ up / dist, -1, 1)))))
-    base = cameras[0] if size <= 0 else cameras[0].scaled(cameras[0].width / size)
-    centred = Camera(np.eye(4), base.fx, base.fy, base.width / 2, base.height / 2, base.width, base.height)
-    return [Camera(pose, centred.fx, centred.fy, centred.cx, centred.cy, centred.width, centred.height)
+    first = cameras[0]
+    scale = size / first.width if size > 0 else 1.0
+    width, height = round(first.width * scale), round(first.height * scale)
+    return [Camera(pose, first.fx * scale, first.fy * scale, width / 2, height / 2, width, height)
             for pose in orbit_poses(center, float(dist.mean()), elevation, n_frames, up=up)]
 
 
@@ -133,7 +134,7 @@ def render_run(run_dir, epoch: int | None = None, orbit: bool = True, frames: in
 
     run_dir = Path(run_dir)
     cfg, dataset = fit.load_run(run_dir)
-    epoch = epoch or fit.latest_epoch(run_dir)
+    epoch = fit.latest_epoch(run_dir) if epoch is None else epoch
     field, opt, background = fit.restore_run(run_dir, cfg, dataset, epoch)
     out = run_dir / "render"
     tmp = run_dir / ".render.tmp"
@@ -153,10 +154,15 @@ def render_run(run_dir, epoch: int | None = None, orbit: bool = True, frames: in
         writer.writeheader()
         writer.writerows(rows)
     if orbit:
-        cams = orbit_cameras(dataset.cameras, field.center, frames or cfg.render.orbit_frames, cfg.render.orbit_res)
+        n_frames = cfg.render.orbit_frames if frames is None else frames
+        cams = orbit_cameras(dataset.cameras, field.center, n_frames, cfg.render.orbit_res)
         images = [to_uint8(render_image(field, cam, background, cfg.render.chunk_rays)[0])
                   for cam in tqdm(cams, desc="orbit", disable=not progress)]
         write_gif(tmp / "orbit.gif", images)
-    shutil.rmtree(out, ignore_errors=True)
+    old = run_dir / ".render.old"
+    shutil.rmtree(old, ignore_errors=True)
+    if out.exists():
+        out.rename(old)  # swap by renames: a failure never leaves a half-written render/
     os.replace(tmp, out)
+    shutil.rmtree(old, ignore_errors=True)
     return out

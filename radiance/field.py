@@ -60,18 +60,19 @@ class VoxelField:
     """
 
     def __init__(self, cfg: FieldConfig, box_min, box_max, seed: int = 0, step_ratio: float = 0.5,
-                 weight_threshold: float = 1e-4):
+                 weight_threshold: float = 1e-4, distortion_weight: float = 0.0):
         self.cfg = cfg
         self.step_ratio = step_ratio  # march step, in voxels of the current grid
         self.weight_threshold = weight_threshold  # samples below it skip the colour MLP
+        self.distortion_weight = distortion_weight  # > 0: render() also returns the distortion loss
         self.box_min = np.asarray(box_min, dtype=np.float64)
         self.box_max = np.asarray(box_max, dtype=np.float64)
         extent = float((self.box_max - self.box_min).max())
         self.density_scale = cfg.grid_res / extent  # sigma unit: per final voxel
-        ref_step = 0.5 * extent / cfg.grid_res
-        # softplus(shift) * density_scale * ref_step = -log(1 - alpha_init)
-        self.shift = math.log(math.expm1(-math.log(1 - cfg.alpha_init) / (self.density_scale * ref_step)))
-        self.res = cfg.grid_res_start
+        self.res = min(cfg.grid_res_start, cfg.grid_res)
+        first_step = step_ratio * extent / self.res
+        # An untrained sample has opacity alpha_init: softplus(shift) * density_scale * first_step = -log(1 - alpha_init)
+        self.shift = math.log(math.expm1(-math.log(1 - cfg.alpha_init) / (self.density_scale * first_step)))
         net = nn.Sequential(*[m for _ in range(cfg.layers) for m in (nn.Linear(-1, cfg.hidden), nn.ReLU())],
                             nn.Linear(-1, 3), prefix="mlp")
         net = net.alloc(mi.TensorXf, cfg.features + 3 + 6 * cfg.view_freqs, rng=dr.rng(seed=seed))
@@ -186,9 +187,12 @@ class VoxelField:
         if n_color:
             ray_c = dr.gather(mi.UInt32, s.ray, sel)
             c = self.color(dr.gather(mi.Array3f, p, sel), dr.gather(mi.Array3f, d, sel))
-            rgb = ray_sum(dr.gather(mi.Float, w, sel) * c, ray_c, n_rays)
+            w_c = dr.gather(mi.Float, w, sel, mode=dr.ReduceMode.Local)  # Local: see render.sum_before
+            rgb = ray_sum(w_c * c, ray_c, n_rays)
         rgb = rgb + (1.0 - opacity) * background
-        spread = distortion(s.ray, s.t / diag, w, step / diag, n_rays) if dr.grad_enabled(w) else None
+        spread = None
+        if self.distortion_weight > 0 and dr.grad_enabled(w):
+            spread = distortion(s.ray, s.t / diag, w, step / diag, n_rays)
         return RayOutput(rgb=rgb, opacity=opacity, depth=depth, n_density=n_density, n_color=n_color,
                          distortion=spread)
 

@@ -13,6 +13,7 @@ import csv
 import json
 import math
 import os
+import re
 import time
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -84,8 +85,16 @@ def scene_box(dataset: Dataset) -> tuple[np.ndarray, np.ndarray]:
     centers = np.stack([c.center for c in dataset.cameras])
     axes = np.stack([c.world_from_cam[:3, 2] for c in dataset.cameras])
     proj = np.eye(3)[None] - axes[:, :, None] * axes[:, None, :]
-    center = np.linalg.solve(proj.sum(0), np.einsum("nij,nj->i", proj, centers))
-    half = 0.5 * float(np.median(np.linalg.norm(centers - center, axis=1)))
+    if np.linalg.cond(proj.sum(0)) < 1e4:  # optical axes meet: an inward-facing capture
+        center = np.linalg.solve(proj.sum(0), np.einsum("nij,nj->i", proj, centers))
+        half = 0.5 * float(np.median(np.linalg.norm(centers - center, axis=1)))
+        return center - half, center + half
+    if dataset.bounds is None:
+        raise InputError(f"{dataset.root}: the cameras all look one way and the dataset has no near/far bounds, "
+                         "so no box can be placed; use a dataset with poses_bounds.npy or a COLMAP model")
+    near, far = np.median(dataset.bounds, axis=0)  # forward-facing: the box spans the depth range ahead
+    center = centers.mean(axis=0) + axes.mean(axis=0) * 0.5 * (near + far)
+    half = 0.5 * (far - near)
     return center - half, center + half
 
 
@@ -114,10 +123,11 @@ def background_color(opt: Adam, fixed) -> mi.Array3f:
 def resolution_schedule(cfg: RunConfig, steps_per_epoch: int) -> dict[int, int]:
     """Step -> grid resolution to switch to: geometric steps from grid_res_start to grid_res."""
     f = cfg.field
-    events = sorted(cfg.fit.upsample_epochs)
+    start = min(f.grid_res_start, f.grid_res)
+    events = sorted(cfg.fit.upsample_epochs) if start < f.grid_res else []
     out = {}
     for i, epoch in enumerate(events, start=1):
-        res = round(f.grid_res_start * (f.grid_res / f.grid_res_start) ** (i / len(events)))
+        res = round(start * (f.grid_res / start) ** (i / len(events)))
         out[max(1, round(epoch * steps_per_epoch))] = res
     return out
 
@@ -145,7 +155,7 @@ def set_learning_rates(opt: Adam, cfg: RunConfig, progress: float) -> None:
 def make_field(cfg: RunConfig, dataset: Dataset) -> VoxelField:
     box_min, box_max = scene_box(dataset)
     return VoxelField(cfg.field, box_min, box_max, seed=cfg.fit.seed, step_ratio=cfg.fit.step_ratio,
-                      weight_threshold=cfg.fit.weight_threshold)
+                      weight_threshold=cfg.fit.weight_threshold, distortion_weight=cfg.fit.distortion_weight)
 
 
 # ---------------------------------------------------------------- checkpoints
@@ -183,12 +193,19 @@ def load_checkpoint(path: Path) -> dict[str, np.ndarray]:
                          "from an earlier epoch") from None
 
 
-def restore(field: VoxelField, state: dict, cfg: RunConfig, background) -> Adam:
-    """Field parameters and an optimizer with its moments, from checkpoint arrays."""
+def restore(field: VoxelField, state: dict, cfg: RunConfig, background, path: Path | str = "checkpoint") -> Adam:
+    """Field parameters and an optimizer with its moments, from checkpoint arrays (read from ``path``)."""
     try:
         params = field.params_from_state({k[6:]: v for k, v in state.items() if k.startswith("field.")})
+        int(state["step"]), float(state["elapsed_s"])
+        for key, value in params.items():
+            size = np.asarray(value).size
+            for moment in ("m", "v"):
+                if f"opt.{key}.{moment}" in state and state[f"opt.{key}.{moment}"].size != size:
+                    raise ValueError(f"optimizer state opt.{key}.{moment} has the wrong size")
     except (KeyError, ValueError) as exc:
-        raise InputError(f"checkpoint does not match this run's config: {exc}") from None
+        raise InputError(f"{path} does not match this run's config ({exc}); delete it to resume from an earlier "
+                         "epoch") from None
     opt = make_optimizer(cfg, params, background)
     if "background" in state:
         opt["background"] = mi.Float(state["background"])
@@ -202,8 +219,9 @@ def restore(field: VoxelField, state: dict, cfg: RunConfig, background) -> Adam:
 
 
 def latest_epoch(run_dir: Path) -> int:
-    """Newest epoch with a checkpoint in run_dir, 0 when none."""
-    found = [int(p.stem.split("_")[1]) for p in (Path(run_dir) / "ckpt").glob("epoch_*.npz")]
+    """Newest epoch with a checkpoint (ckpt/epoch_NNN.npz) in run_dir, 0 when none."""
+    found = [int(m.group(1)) for p in (Path(run_dir) / "ckpt").glob("epoch_*.npz")
+             if (m := re.fullmatch(r"epoch_(\d+)\.npz", p.name))]
     return max(found, default=0)
 
 
@@ -292,15 +310,18 @@ def fit(dataset: Dataset, cfg: RunConfig, run_dir: Path, resume: bool = False, p
     total_steps = steps_per_epoch * cfg.fit.epochs
     schedule = resolution_schedule(cfg, steps_per_epoch)
     epoch, step, elapsed = 0, 0, 0.0
-    records = read_metrics(run_dir) if resume else []
+    if not resume and latest_epoch(run_dir):
+        raise InputError(f"{run_dir} already holds a fit ({run_dir / 'ckpt'}); continue it with "
+                         f"`radiance fit --resume {run_dir}` or choose another --out")
     if resume and latest_epoch(run_dir):
         epoch = latest_epoch(run_dir)
-        state = load_checkpoint(checkpoint_path(run_dir, epoch))
-        opt = restore(field, state, cfg, background)
+        path = checkpoint_path(run_dir, epoch)
+        state = load_checkpoint(path)
+        opt = restore(field, state, cfg, background, path)
         step, elapsed = int(state["step"]), float(state["elapsed_s"])
-        records = [r for r in records if r.epoch <= epoch]
     else:
         opt = make_optimizer(cfg, field.initial_params(), background)
+    records = [r for r in read_metrics(run_dir) if r.epoch <= epoch] if resume else []
     run_dir.mkdir(parents=True, exist_ok=True)
     cfg.save(run_dir / "config.json")
     bar = tqdm(total=total_steps, initial=step, unit="step", disable=not progress, dynamic_ncols=True)

@@ -93,7 +93,9 @@ def ray_starts(ray: mi.UInt32, n_rays: int) -> mi.UInt32:
 def sum_before(values: mi.Float, starts: mi.UInt32) -> mi.Float:
     """Per sample, the sum of ``values`` over the earlier samples of its ray (exclusive, differentiable)."""
     before = dr.prefix_sum(mi.Float64(values))  # exclusive, over the whole batch
-    return mi.Float(before - dr.gather(mi.Float64, before, starts))
+    # mode=Local: the default backward (scatter) bakes the array size into the kernel, and this size
+    # changes every step, which recompiled the kernel every step.
+    return mi.Float(before - dr.gather(mi.Float64, before, starts, mode=dr.ReduceMode.Local))
 
 
 def composite_weights(ray: mi.UInt32, tau: mi.Float, n_rays: int) -> mi.Float:

@@ -90,19 +90,27 @@ def test_resume_after_a_kill_matches_the_uninterrupted_run(data, tmp_path):
     while not (killed / "ckpt" / "epoch_001.npz").exists() and time.time() < deadline and proc.poll() is None:
         time.sleep(0.05)
     proc.send_signal(signal.SIGKILL)
-    proc.wait()
-    done = latest = fitting.latest_epoch(killed)
-    assert 1 <= done <= 3
+    assert proc.wait() == -signal.SIGKILL  # killed mid-run, not finished
+    done = fitting.latest_epoch(killed)
+    assert 1 <= done < 3
     for path in (killed / "ckpt").glob("epoch_*.npz"):
         fitting.load_checkpoint(path)  # every visible checkpoint is whole
     assert main(["fit", "--resume", str(killed), "--no-progress"]) == 0
     records = json.loads((killed / "metrics.json").read_text())
     reference = json.loads((whole / "metrics.json").read_text())
     assert [r["epoch"] for r in records] == [1, 2, 3]
-    assert latest == done
     for got, want in zip(records, reference):
         assert got["psnr"] == pytest.approx(want["psnr"], abs=1e-3)
         assert got["loss"] == pytest.approx(want["loss"], rel=1e-4)
+
+
+def test_fit_refuses_a_folder_that_holds_a_fit_and_resume_checks_flags(data, run, capsys):
+    assert main(["fit", str(data), "--out", str(run), "--preset", "tiny", "--no-progress"]) == 2
+    assert "--resume" in capsys.readouterr().err
+    assert main(["fit", "--resume", str(run), "--epochs", "2", "--no-progress"]) == 2
+    assert main(["fit", str(data), "--resume", str(run), "--no-progress"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 2 and all(line.startswith("radiance fit: error:") for line in err)
 
 
 def test_bad_checkpoint_is_one_line_error(run, tmp_path, capsys):
@@ -138,7 +146,9 @@ def test_steady_state_steps_compile_no_new_kernels(data):
         step(i)
     history = dr.kernel_history()
     dr.set_flag(dr.JitFlag.KernelHistory, False)
-    compiled = [k for k in history if k["type"] == dr.KernelType.JIT and not k.get("cache_hit", True)]
+    # A kernel new to this process counts even when the disk cache (~/.drjit) had it from an earlier run.
+    compiled = [k for k in history if k["type"] == dr.KernelType.JIT
+                and (not k.get("cache_hit", False) or k.get("cache_disk", False))]
     assert history and not compiled
 
 

@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from radiance import colmap
+from radiance import colmap, colmap_model
 from radiance.errors import InputError
 
 BEER = Path(__file__).resolve().parents[2].parent / "shared" / "data" / "beer" / "images"
@@ -66,6 +66,7 @@ def poses_run(tmp_path_factory):
     before = digest(photos)
     scene = root / "scene"
     code = ("import sys; from radiance.cli import main; rc = main(sys.argv[1:-1]);"
+            "assert 'pycolmap' not in sys.modules, 'pycolmap entered the user process';"
             "import numpy as np, PIL.Image; PIL.Image.fromarray(np.zeros((8, 8, 3), np.uint8)).save(sys.argv[-1]);"
             "sys.exit(rc)")
     png = root / "after.png"
@@ -82,13 +83,13 @@ def test_poses_writes_a_consistent_dataset(poses_run):
     assert "registered:     8 of 8" in proc.stdout
     for f in ("cameras.bin", "images.bin", "points3D.bin"):
         assert (scene / "sparse" / "0" / f).is_file()
-    model = colmap.load_sparse_model(scene / "sparse" / "0")
+    model = colmap_model.load_sparse_model(scene / "sparse" / "0")
     assert model.names == names
     assert sorted(p.name for p in (scene / "images").iterdir()) == names
     for f in (2, 4, 8):
         assert sorted(p.stem for p in (scene / f"images_{f}").iterdir()) == [Path(n).stem for n in names]
     rows = np.load(scene / "poses_bounds.npy")
-    np.testing.assert_allclose(rows, colmap.llff_poses_bounds(model))
+    np.testing.assert_allclose(rows, colmap_model.llff_poses_bounds(model))
     assert rows.shape == (8, 17) and np.all(rows[:, 15] > 0) and np.all(rows[:, 16] > rows[:, 15])
     w, h = model.cameras[0].width, model.cameras[0].height
     assert h > w  # portrait, the EXIF-rotated photo included
@@ -98,8 +99,7 @@ def test_poses_writes_a_consistent_dataset(poses_run):
 
     meta = json.loads((scene / "transforms.json").read_text())
     assert [f["file_path"] for f in meta["frames"]] == [f"images/{n}" for n in names]
-    assert colmap.consecutive_rotation_jumps(model.cameras).max() < 60
-    assert "pycolmap" not in sys.modules
+    assert colmap_model.consecutive_rotation_jumps(model.cameras).max() < 60
 
 
 def test_process_that_ran_poses_can_write_png(poses_run):
@@ -203,4 +203,4 @@ def test_imgs2poses_script_poses_scene_images_in_place(tmp_path):
     rows = np.load(scene / "poses_bounds.npy")
     assert rows.shape == (6, 17)
     np.testing.assert_allclose(rows[:, 4], 640) and np.testing.assert_allclose(rows[:, 9], 360)
-    assert colmap.read_sparse_model(scene / "sparse" / "0")[0] == names
+    assert colmap_model.read_sparse_model(scene / "sparse" / "0")[0] == names

@@ -1,4 +1,5 @@
-"""radiance.colmap's pure parts: the binary model reader, LLFF bounds, rotation jumps, Umeyama, photo checks.
+"""Pure parts: radiance.colmap_model (binary model reader, LLFF bounds, rotation jumps, Umeyama) and
+radiance.colmap (photo checks, summary).
 
 The COLMAP model is written here in COLMAP's documented text format and converted to binary by pycolmap
 in a child process (pycolmap never enters the test process: see TRAPS.md on Pillow + pycolmap).
@@ -12,7 +13,7 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from radiance import colmap
+from radiance import colmap, colmap_model
 from radiance.camera import look_at
 from radiance.errors import InputError
 
@@ -85,24 +86,24 @@ def llff_reference_rows(cams, pts, vis, w, h, f):
 def test_read_sparse_model_and_llff_bounds_match_reference(tmp_path):
     cams, pts, vis = synthetic_scene()
     d = write_binary_model(tmp_path, cams, pts, vis)
-    names, cameras, points = colmap.read_sparse_model(d)
+    names, cameras, points = colmap_model.read_sparse_model(d)
     assert names == [f"img_{k:02d}.png" for k in range(len(cams))]
     np.testing.assert_allclose(points, pts, atol=1e-12)
     for (r, t), cam in zip(cams, cameras):
         np.testing.assert_allclose(cam.cam_from_world[:3, :3], r, atol=1e-9)
         np.testing.assert_allclose(cam.cam_from_world[:3, 3], t, atol=1e-9)
         assert (cam.fx, cam.fy, cam.cx, cam.cy, cam.width, cam.height) == (70, 70, 32, 24, 64, 48)
-    rows = colmap.llff_poses_bounds(colmap.load_sparse_model(d))
+    rows = colmap_model.llff_poses_bounds(colmap_model.load_sparse_model(d))
     np.testing.assert_allclose(rows, llff_reference_rows(cams, pts, vis, 64, 48, 70.0), atol=1e-9)
     # SCENE/sparse/0 layout is found from SCENE too
     (tmp_path / "scene" / "sparse").mkdir(parents=True)
     d.rename(tmp_path / "scene" / "sparse" / "0")
-    assert colmap.read_sparse_model(tmp_path / "scene")[0] == names
+    assert colmap_model.read_sparse_model(tmp_path / "scene")[0] == names
 
 
 def test_read_sparse_model_refuses_missing_and_distorted(tmp_path):
     with pytest.raises(InputError, match="holds no COLMAP model"):
-        colmap.read_sparse_model(tmp_path)
+        colmap_model.read_sparse_model(tmp_path)
     cams, pts, vis = synthetic_scene(n_cams=2, n_pts=5)
     d = write_binary_model(tmp_path, cams, pts, vis)
     # patch the camera model id (int32 at byte 12 of cameras.bin) from PINHOLE (1) to OPENCV (4)
@@ -110,7 +111,7 @@ def test_read_sparse_model_refuses_missing_and_distorted(tmp_path):
     data[12:16] = (4).to_bytes(4, "little")
     (d / "cameras.bin").write_bytes(bytes(data))
     with pytest.raises(InputError):  # OPENCV has 8 params: the file reads as distorted or truncated
-        colmap.read_sparse_model(d)
+        colmap_model.read_sparse_model(d)
 
 
 def test_rotation_jumps_flag_a_fold():
@@ -119,7 +120,7 @@ def test_rotation_jumps_flag_a_fold():
     poses = orbit_poses([0, 0, 0], 4.0, 20.0, 12)  # 30 degrees apart
     poses[6] = poses[0]  # a fold: photo 6 placed on the opposite side
     cams = [Camera(p, 50, 50, 32, 32, 64, 64) for p in poses]
-    jumps = colmap.consecutive_rotation_jumps(cams)
+    jumps = colmap_model.consecutive_rotation_jumps(cams)
     assert jumps.shape == (11,)
     assert np.all(jumps[[0, 1, 2, 3, 4, 7, 8, 9, 10]] < 31)
     assert jumps[5] > 60 and jumps[6] > 60
@@ -139,10 +140,10 @@ def test_umeyama_recovers_similarity_and_pose_errors_vanish():
         m[:3, :3] = r @ c.world_from_cam[:3, :3]
         m[:3, 3] = s * r @ c.center + t
         est.append(Camera(m, 50, 50, 32, 32, 64, 64))
-    s2, r2, t2 = colmap.umeyama(np.stack([c.center for c in est]), np.stack([c.center for c in truth]))
+    s2, r2, t2 = colmap_model.umeyama(np.stack([c.center for c in est]), np.stack([c.center for c in truth]))
     assert s2 == pytest.approx(1 / s)
     np.testing.assert_allclose(r2, r.T, atol=1e-9)
-    rot, centre, dist = colmap.pose_errors(est, truth)
+    rot, centre, dist = colmap_model.pose_errors(est, truth)
     assert rot.max() < 1e-6 and centre.max() < 1e-9
     assert dist == pytest.approx(3.0 * math.cos(math.radians(30.0)))  # circle radius at 30 deg elevation
     # a 1-degree twist of one camera shows up as exactly that rotation error
@@ -150,7 +151,7 @@ def test_umeyama_recovers_similarity_and_pose_errors_vanish():
     tw = math.radians(1.0)
     m[:3, :3] = m[:3, :3] @ np.array([[1, 0, 0], [0, math.cos(tw), -math.sin(tw)], [0, math.sin(tw), math.cos(tw)]])
     est[3] = Camera(m, 50, 50, 32, 32, 64, 64)
-    rot, _, _ = colmap.pose_errors(est, truth)
+    rot, _, _ = colmap_model.pose_errors(est, truth)
     assert rot[3] == pytest.approx(1.0, abs=1e-6)
 
 
@@ -227,7 +228,7 @@ def test_pose_errors_alignment_ignores_one_misplaced_camera():
     truth = [Camera(p, 50, 50, 32, 32, 64, 64) for p in orbit_poses([0, 0, 0], 3.0, 30.0, 12)]
     est = list(truth)
     est[4] = Camera(look_at([0.5, -2.0, 3.5], [0, 0, 0]), 50, 50, 32, 32, 64, 64)  # badly misplaced
-    rot, centre, _ = colmap.pose_errors(est, truth)
+    rot, centre, _ = colmap_model.pose_errors(est, truth)
     good = np.arange(12) != 4
     assert rot[good].max() < 1e-6 and centre[good].max() < 1e-9
     assert rot[4] > 10 and centre[4] > 1
