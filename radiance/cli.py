@@ -117,6 +117,7 @@ def _add_fit(sub):
     p.add_argument("--grid-res", type=positive, help="final voxels along the box's longest axis")
     p.add_argument("--background", choices=["auto", "white", "black", "learned"])
     p.add_argument("--tv", type=float, help="total-variation weight on the density grid (sparse captures)")
+    p.add_argument("--distortion", type=float, help="distortion-loss weight (mip-NeRF 360; concentrates weights)")
     p.add_argument("--seed", type=int)
     p.add_argument("--device", choices=["cpu", "cuda"])
     p.add_argument("--no-progress", action="store_true", help="no progress bar (epoch lines only)")
@@ -144,7 +145,8 @@ def _fit_config(args):
         cfg.data = str(Path(args.data).resolve())
     flags = {"downscale": (cfg, "downscale"), "holdout_every": (cfg, "holdout_every"), "device": (cfg, "device"),
              "epochs": (cfg.fit, "epochs"), "batch_rays": (cfg.fit, "batch_rays"), "seed": (cfg.fit, "seed"),
-             "background": (cfg.fit, "background"), "tv": (cfg.fit, "tv_weight"), "grid_res": (cfg.field, "grid_res")}
+             "background": (cfg.fit, "background"), "tv": (cfg.fit, "tv_weight"),
+             "distortion": (cfg.fit, "distortion_weight"), "grid_res": (cfg.field, "grid_res")}
     for flag, (obj, attr) in flags.items():
         value = getattr(args, flag)
         if value is not None:

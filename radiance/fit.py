@@ -36,7 +36,8 @@ GRID_KEYS = ("density", "features")
 
 @dataclass(frozen=True)
 class Metrics:
-    """Held-out quality after one epoch. psnr in dB; elapsed_s: training time so far (no evaluation)."""
+    """Held-out quality after one epoch. psnr in dB; elapsed_s: training time so far (no evaluation);
+    samples_per_s: density samples per second; color_samples_per_ray: mean samples decoded by the MLP."""
 
     epoch: int
     psnr: float
@@ -46,6 +47,7 @@ class Metrics:
     rays_per_s: float
     samples_per_s: float
     grid_res: int
+    color_samples_per_ray: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -328,7 +330,7 @@ def fit(dataset: Dataset, cfg: RunConfig, run_dir: Path, resume: bool = False, p
     last_psnr = records[-1].psnr if records else float("nan")
     while epoch < cfg.fit.epochs:
         perm = mi.UInt32(np.random.default_rng([cfg.fit.seed, epoch]).permutation(rays.count).astype(np.uint32))
-        t_epoch, rays_done, samples_done, loss_sum = time.perf_counter(), 0, 0, 0.0
+        t_epoch, rays_done, samples_done, colors_done, loss_sum = time.perf_counter(), 0, 0, 0, 0.0
         for start in range(0, rays.count, cfg.fit.batch_rays):
             if step in schedule and schedule[step] != field.res:
                 for key, value in field.upsampled(opt, schedule[step]).items():
@@ -344,6 +346,7 @@ def fit(dataset: Dataset, cfg: RunConfig, run_dir: Path, resume: bool = False, p
             loss_sum += loss_value * n
             rays_done += n
             samples_done += out.n_density
+            colors_done += out.n_color
             rate = rays_done / max(time.perf_counter() - t_epoch, 1e-9)
             bar.set_postfix_str(f"epoch {epoch + 1} loss {loss_value:.4f} psnr {last_psnr:.2f} "
                                 f"{rate / 1e3:.1f}k rays/s", refresh=False)
@@ -356,7 +359,7 @@ def fit(dataset: Dataset, cfg: RunConfig, run_dir: Path, resume: bool = False, p
                                                 cfg.render.chunk_rays)
         last_psnr = value_psnr
         records.append(Metrics(epoch, value_psnr, value_ssim, loss_sum / rays_done, elapsed,
-                               rays_done / epoch_s, samples_done / epoch_s, field.res))
+                               rays_done / epoch_s, samples_done / epoch_s, field.res, colors_done / rays_done))
         # Metrics first: a kill between the two writes redoes this epoch, never loses its record.
         write_metrics(run_dir, records)
         save_checkpoint(checkpoint_path(run_dir, epoch), field, opt, epoch, step, elapsed)
