@@ -131,13 +131,7 @@ def _fit_config(args):
         if args.data or args.out or args.preset != "default":
             raise InputError("--resume RUN takes its data, folder and preset from RUN/config.json; drop DATA, "
                              "--out and --preset")
-        path = Path(args.resume) / "config.json"
-        if not path.is_file():
-            raise InputError(f"{path} is missing: nothing to resume in {args.resume}")
-        try:
-            cfg = RunConfig.from_json(path.read_text())
-        except (ValueError, TypeError) as exc:
-            raise InputError(f"{path} is not a valid run config ({exc}); start a new run instead") from None
+        cfg = RunConfig.load(Path(args.resume) / "config.json")
     else:
         if not args.data or not args.out:
             raise InputError("radiance fit needs DATA and --out RUN (or --resume RUN)")

@@ -8,6 +8,8 @@ import os
 from dataclasses import dataclass
 from pathlib import Path
 
+from radiance.errors import InputError
+
 
 @dataclass
 class FieldConfig:
@@ -108,6 +110,17 @@ class RunConfig:
                 values["upsample_epochs"] = tuple(values["upsample_epochs"])
             kwargs[key] = cls(**values)
         return RunConfig(**kwargs)
+
+    @staticmethod
+    def load(path: Path) -> RunConfig:
+        """A run's config.json; InputError naming the file when it is missing or not a valid config."""
+        path = Path(path)
+        if not path.is_file():
+            raise InputError(f"{path} is missing: {path.parent} is not a run folder written by `radiance fit`")
+        try:
+            return RunConfig.from_json(path.read_text())
+        except (ValueError, TypeError) as exc:
+            raise InputError(f"{path} is not a valid run config ({exc}); start a new run instead") from None
 
     def save(self, path: Path) -> None:
         """Write as JSON atomically (temporary file, then rename)."""

@@ -51,12 +51,6 @@ def to_uint8(rgb: np.ndarray) -> np.ndarray:
     return np.round(np.clip(rgb, 0, 1) * 255).astype(np.uint8)
 
 
-def srgb_to_linear(c: np.ndarray) -> np.ndarray:
-    """Decode sRGB-encoded values in [0, 1] to linear RGB (IEC 61966-2-1)."""
-    c = np.asarray(c, dtype=np.float32)
-    return np.where(c <= 0.04045, c / 12.92, ((c + 0.055) / 1.055) ** 2.4).astype(np.float32)
-
-
 def orbit_cameras(cameras, center, n_frames: int, size: int = 0) -> list:
     """Cameras on a circle around ``center`` at the input cameras' mean elevation and distance.
 
@@ -110,6 +104,7 @@ def write_view(folder: Path, stem: str, rgb, depth, truth) -> dict:
     import imageio.v3 as iio
 
     from radiance.synth import write_exr
+    from scenes.common import srgb_to_linear
 
     files = {"image": f"{stem}.png", "exr": f"{stem}.exr", "depth_exr": f"{stem}_depth.exr",
              "depth_png": f"{stem}_depth.png", "error": f"{stem}_error.png"}

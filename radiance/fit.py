@@ -199,7 +199,9 @@ def restore(field: VoxelField, state: dict, cfg: RunConfig, background, path: Pa
     """Field parameters and an optimizer with its moments, from checkpoint arrays (read from ``path``)."""
     try:
         params = field.params_from_state({k[6:]: v for k, v in state.items() if k.startswith("field.")})
-        int(state["step"]), float(state["elapsed_s"])
+        missing = [key for key in ("step", "elapsed_s") if key not in state]
+        if missing:
+            raise KeyError(", ".join(missing))
         for key, value in params.items():
             size = np.asarray(value).size
             for moment in ("m", "v"):
@@ -231,13 +233,7 @@ def load_run(run_dir: Path) -> tuple[RunConfig, Dataset]:
     """A run's config and its dataset (as the fit saw it); InputError when either is missing or bad."""
     from radiance.dataset import load_dataset
 
-    path = Path(run_dir) / "config.json"
-    if not path.is_file():
-        raise InputError(f"{path} is missing: {run_dir} is not a fitted run (run `radiance fit DATA --out {run_dir}`)")
-    try:
-        cfg = RunConfig.from_json(path.read_text())
-    except (ValueError, TypeError) as exc:
-        raise InputError(f"{path} is not a valid run config ({exc}); re-run `radiance fit`") from None
+    cfg = RunConfig.load(Path(run_dir) / "config.json")
     return cfg, load_dataset(cfg.data, downscale=cfg.downscale, holdout_every=cfg.holdout_every)
 
 
@@ -295,9 +291,11 @@ def train_step(field, opt, rays: TrainRays, perm, start: int, n: int, step: int,
         loss = loss + cfg.fit.distortion_weight * out.distortion
     if cfg.fit.tv_weight > 0:
         loss = loss + cfg.fit.tv_weight * field.tv_loss(opt)
+    mse = dr.detach(mse)
+    dr.schedule(mse)  # evaluated with the optimizer's update: reading it back launches no extra kernel
     dr.backward(loss, flags=dr.ADFlag.Default | dr.ADFlag.AllowNoGrad)  # a batch may miss the box
     opt.step()
-    return dr.detach(mse), out
+    return mse, out
 
 
 def fit(dataset: Dataset, cfg: RunConfig, run_dir: Path, resume: bool = False, progress: bool = True) -> FitResult:
@@ -334,15 +332,14 @@ def fit(dataset: Dataset, cfg: RunConfig, run_dir: Path, resume: bool = False, p
         for start in range(0, rays.count, cfg.fit.batch_rays):
             if step in schedule and schedule[step] != field.res:
                 for key, value in field.upsampled(opt, schedule[step]).items():
-                    opt[key] = value
-                set_learning_rates(opt, cfg, step / total_steps)
+                    opt[key] = value  # new shape: Adam's moments for it restart
             n = min(cfg.fit.batch_rays, rays.count - start)
             set_learning_rates(opt, cfg, step / total_steps)
             loss, out = train_step(field, opt, rays, perm, start, n, step, background, cfg)
             step += 1
             if step >= cfg.fit.occupancy_start * steps_per_epoch and step % cfg.fit.occupancy_every == 0:
                 field.update_occupancy(opt, cfg.fit.occupancy_threshold)
-            loss_value = float(loss[0])
+            loss_value = float(loss.numpy()[0])  # already evaluated with the step: a plain copy
             loss_sum += loss_value * n
             rays_done += n
             samples_done += out.n_density

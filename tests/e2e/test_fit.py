@@ -64,6 +64,12 @@ def test_checkpoint_round_trip_renders_the_same_image(data, run):
     (run / "copy.npz").unlink()
 
 
+def test_checkpoints_are_plain_numeric_arrays(run):
+    with np.load(run / "ckpt" / "epoch_006.npz", allow_pickle=False) as npz:  # no pickled objects inside
+        kinds = {npz[key].dtype.kind for key in npz.files}
+    assert kinds <= set("biuf")
+
+
 def test_render_writes_every_file(run):
     assert main(["render", str(run), "--frames", "4", "--no-progress"]) == 0
     test = run / "render" / "test"
