@@ -1,0 +1,84 @@
+"""Where a training step's time goes, on a fitted run's checkpoint (steady state).
+
+Prints seconds per step, density and colour samples per ray, the occupied fraction, the most expensive
+kernels (Dr.Jit's kernel history) and how many colour samples each weight threshold would keep.
+
+    .venv/bin/python benchmarks/fit_profile.py out/bench/fit_speed [--batch-rays 16384] [--steps 4]
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import numpy as np
+
+from radiance import backend
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("run")
+    p.add_argument("--batch-rays", type=int, default=16384)
+    p.add_argument("--steps", type=int, default=4)
+    args = p.parse_args()
+    backend.use_variant("cpu")
+    import drjit as dr
+    import mitsuba as mi
+
+    from radiance import fit
+
+    cfg, ds = fit.load_run(args.run)
+    field, opt, _ = fit.restore_run(args.run, cfg, ds, fit.latest_epoch(args.run))
+    background = fit.resolve_background(cfg, ds)
+    rays = fit.training_rays(ds)
+    perm = mi.UInt32(np.random.default_rng(0).permutation(rays.count).astype(np.uint32))
+    n = args.batch_rays
+
+    def step(i):
+        loss, out = fit.train_step(field, opt, rays, perm, i * n, n, i, background, cfg)
+        loss.numpy()
+        return out
+
+    for i in range(2):  # warm-up: compile
+        step(i)
+    dr.set_flag(dr.JitFlag.KernelHistory, True)
+    dr.kernel_history()
+    t0 = time.perf_counter()
+    for i in range(2, 2 + args.steps):
+        out = step(i)
+    per_step = (time.perf_counter() - t0) / args.steps
+    history = dr.kernel_history()
+    dr.set_flag(dr.JitFlag.KernelHistory, False)
+    print(f"{per_step:.3f} s/step, {n / per_step:.0f} rays/s; per ray: {out.n_density / n:.1f} density samples, "
+          f"{out.n_color / n:.1f} colour samples; occupied {field.occupancy.mean():.3f}; grid {field.res}")
+    total = sum(k.get("execution_time", 0.0) for k in history) / args.steps
+    print(f"kernels per step {len(history) / args.steps:.0f}, kernel time {total:.0f} ms/step; largest:")
+    for k in sorted(history, key=lambda k: -k.get("execution_time", 0.0))[:6]:
+        print(f"  {k.get('execution_time', 0.0):7.1f} ms  {k.get('size')} lanes  {k.get('operation_count')} ops")
+    print_thresholds(field, rays, n)
+
+
+def print_thresholds(field, rays, n: int) -> None:
+    """Colour samples per ray and weight mass left out, for several MLP weight thresholds."""
+    import drjit as dr
+    import mitsuba as mi
+
+    from radiance.render import composite_weights, march
+
+    ids = mi.UInt32(np.random.default_rng(1).choice(rays.count, n).astype(np.uint32))
+    o, d = dr.gather(mi.Array3f, rays.origins, ids), dr.gather(mi.Array3f, rays.dirs, ids)
+    with dr.suspend_grad():
+        step = field.step * field.step_ratio
+        max_samples = int(np.ceil(np.linalg.norm(field.box_max - field.box_min) / step)) + 1
+        s = march(o, d, field.box_min, field.box_max, step, max_samples, dr.full(mi.Float, 0.5, n), field.occupied)
+        p = dr.gather(mi.Array3f, o, s.ray) + s.t * dr.gather(mi.Array3f, d, s.ray)
+        w = np.asarray(composite_weights(s.ray, field.sigma(p) * step, n))
+    for threshold in (1e-4, 1e-3, 3e-3, 1e-2):
+        keep = w > threshold
+        print(f"weight > {threshold:g}: {keep.sum() / n:5.1f} colour samples/ray, "
+              f"weight mass left out {w[~keep].sum() / n:.4f} per ray")
+
+
+if __name__ == "__main__":
+    main()
