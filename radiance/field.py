@@ -13,12 +13,12 @@ from __future__ import annotations
 import math
 
 import drjit as dr
-import drjit.nn as nn
 import mitsuba as mi
 import numpy as np
 from scipy.ndimage import maximum_filter
 
 from radiance.config import FieldConfig
+from radiance.mlp import MLP
 from radiance.render import RayOutput, composite_weights, distortion, march, ray_sum, sigmoid, softplus
 
 MLP_KEY = "mlp.weights"
@@ -73,10 +73,8 @@ class VoxelField:
         first_step = step_ratio * extent / self.res
         # An untrained sample has opacity alpha_init: softplus(shift) * density_scale * first_step = -log(1 - alpha_init)
         self.shift = math.log(math.expm1(-math.log(1 - cfg.alpha_init) / (self.density_scale * first_step)))
-        net = nn.Sequential(*[m for _ in range(cfg.layers) for m in (nn.Linear(-1, cfg.hidden), nn.ReLU())],
-                            nn.Linear(-1, 3), prefix="mlp")
-        net = net.alloc(mi.TensorXf, cfg.features + 3 + 6 * cfg.view_freqs, rng=dr.rng(seed=seed))
-        self.net = nn.pack(net, layout="training")  # cooperative vectors: one fused kernel per pass
+        self.mlp = MLP(cfg.features + 3 + 6 * cfg.view_freqs, cfg.hidden, cfg.layers, 3, seed=seed)
+        self.mlp_weights = self.mlp.initial
         shape = self.shape
         self.density_tex = mi.Texture3f(dr.zeros(mi.TensorXf, (*shape, 1)), use_accel=False)
         self.feature_tex = mi.Texture3f(dr.zeros(mi.TensorXf, (*shape, cfg.features)), use_accel=False)
@@ -100,13 +98,13 @@ class VoxelField:
     def initial_params(self) -> dict:
         """Parameters for the optimizer: density (Z, Y, X, 1), features (Z, Y, X, C), MLP weights."""
         return {"density": self.density_tex.tensor(), "features": self.feature_tex.tensor(),
-                MLP_KEY: self.net[MLP_KEY]}
+                MLP_KEY: self.mlp.initial}
 
     def load(self, params) -> None:
         """Take the current parameter values (from the optimizer) for the next render."""
         self.density_tex.set_tensor(params["density"])
         self.feature_tex.set_tensor(params["features"])
-        self.net[MLP_KEY] = params[MLP_KEY]
+        self.mlp_weights = params[MLP_KEY]
 
     def upsampled(self, params, res: int) -> dict:
         """New density/feature tensors resampled to ``res`` cells on the longest axis (also sets self.res)."""
@@ -139,7 +137,7 @@ class VoxelField:
     def color(self, p: mi.Point3f, d: mi.Array3f) -> mi.Array3f:
         """Colour (sRGB-encoded, [0, 1]) at world points seen along unit directions d."""
         feats = self.feature_tex.eval(self.unit(p))
-        out = list(self.net(nn.CoopVec(*feats, *encode_direction(d, self.cfg.view_freqs))))
+        out = self.mlp(self.mlp_weights, [*feats, *encode_direction(d, self.cfg.view_freqs)])
         return sigmoid(mi.Array3f(out[0], out[1], out[2]))
 
     # ------------------------------------------------------------ occupancy
@@ -222,7 +220,7 @@ class VoxelField:
             raise ValueError(f"density grid {state['density'].shape} does not match resolution {self.res}")
         self.occupancy = np.asarray(state["occupancy"], dtype=bool)
         self._occ_array = mi.Bool(self.occupancy.ravel())
-        current = self.net[MLP_KEY]
+        current = self.mlp.initial
         weights = type(current)(state["mlp"].astype(np.float32))
         if dr.width(weights) != dr.width(current):
             raise ValueError(f"MLP has {dr.width(weights)} weights, the config needs {dr.width(current)}")
