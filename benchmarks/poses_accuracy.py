@@ -8,9 +8,10 @@ spread (mean distance of the true cameras from their centroid; no more than the 
 distance, so this is the stricter reading of "1% of the camera distance").
 
 Measured 2026-12-12 (60 hemisphere views, 400 px, 16 spp, auto -> exhaustive matching, 2 shared cores):
-table 0.059 deg / 0.13%, glossy 0.088 deg / 0.24%: PASS; thin FAIL: all 60 register but the model is
-folded (a rotationally symmetric cage on a checkerboard disc; only 14 of 60 cameras fit one similarity),
-and on the orbit rig its 15-degree ring does not register (30 of 60).
+table 0.059 deg / 0.13%, glossy 0.088 deg / 0.24%: PASS. thin, with a plain checker: all 60 register but
+the model folds (a 12-fold symmetric cage on a periodic checker; only 14 of 60 cameras fit one similarity).
+thin with the checker tinted by dead-leaves patches (now the scene's texture): no fold, 0.139 deg /
+0.258%, but 54/60 register: the six lowest views (13-15 degrees of elevation) see the slab edge-on: FAIL.
 """
 
 from __future__ import annotations

@@ -79,7 +79,8 @@ def _add_poses(sub):
     cam.add_argument("--single-camera", dest="single_camera", action="store_true", default=True,
                      help="one shared camera for all photos (default)")
     cam.add_argument("--per-image-camera", dest="single_camera", action="store_false",
-                     help="a camera per photo (mixed cameras or zoom)")
+                     help="a pinhole camera (focal, centre) per photo, no lens distortion: zoom, or several "
+                          "cameras of one image size")
     p.add_argument("--force", action="store_true", help="start over instead of reusing finished stages")
 
 
@@ -105,7 +106,7 @@ def positive(text: str) -> int:
 
 
 def _add_fit(sub):
-    p = sub.add_parser("fit", help="fit a voxel-grid radiance field to a dataset folder")
+    p = sub.add_parser("fit", help="fit a radiance field (voxel grid, or --model nerf) to a dataset folder")
     p.add_argument("data", nargs="?", help="dataset folder (LLFF, transforms.json, COLMAP or synth)")
     p.add_argument("--out", help="run folder (checkpoints, metrics, config)")
     p.add_argument("--resume", metavar="RUN", help="continue an interrupted run from its last checkpoint")
@@ -121,6 +122,38 @@ def _add_fit(sub):
     p.add_argument("--seed", type=int)
     p.add_argument("--device", choices=["cpu", "cuda"])
     p.add_argument("--no-progress", action="store_true", help="no progress bar (epoch lines only)")
+    p.add_argument("--model", choices=["grid", "nerf"], help="voxel grid (default) or the MLP NeRF baseline")
+    p.add_argument("--budget", type=positive_float, metavar="MINUTES",
+                   help="stop after this much training time (evaluates and checkpoints the partial epoch)")
+    p.add_argument("--eval-every", type=positive, metavar="STEPS", help="also evaluate every STEPS steps")
+    p.add_argument("--center", metavar="X,Y,Z", help="object centre (world) instead of where the optical axes meet")
+    p.add_argument("--radius", metavar="R", help="object region radius (world units): the box is centre +- R")
+    p.add_argument("--up", metavar="X,Y,Z", help="world up direction instead of the cameras' mean up")
+    nerf = p.add_argument_group("NeRF settings (--model nerf; defaults as in the paper)")
+    for flag, kind, text in NERF_FLAGS:
+        nerf.add_argument(flag, type=kind, help=text)
+
+
+def positive_float(text: str) -> float:
+    """argparse type: a number > 0."""
+    value = float(text)
+    if not value > 0:
+        raise argparse.ArgumentTypeError(f"must be a positive number, got {text}")
+    return value
+
+
+# flag, type, help; each sets cfg.nerf.<flag without --nerf- / -samples renamed> (see _fit_config)
+NERF_FLAGS = (("--pos-freqs", positive, "position encoding frequencies (10)"),
+              ("--dir-freqs", positive, "direction encoding frequencies (4)"),
+              ("--nerf-layers", positive, "trunk layers (8)"), ("--nerf-width", positive, "trunk width (256)"),
+              ("--nerf-skip", int, "trunk layer (0-based) after which the input is concatenated again (4)"),
+              ("--dir-width", positive, "direction branch width (128)"),
+              ("--coarse-samples", positive, "stratified samples per ray (64)"),
+              ("--fine-samples", positive, "importance samples per ray (128)"),
+              ("--nerf-lr", positive_float, "Adam learning rate (5e-4)"))
+NERF_ATTRS = {"pos_freqs": "pos_freqs", "dir_freqs": "dir_freqs", "nerf_layers": "layers", "nerf_width": "width",
+              "nerf_skip": "skip", "dir_width": "dir_width", "coarse_samples": "coarse_samples",
+              "fine_samples": "fine_samples", "nerf_lr": "lr"}
 
 
 def _fit_config(args):
@@ -132,22 +165,53 @@ def _fit_config(args):
             raise InputError("--resume RUN takes its data, folder and preset from RUN/config.json; drop DATA, "
                              "--out and --preset")
         cfg = RunConfig.load(Path(args.resume) / "config.json")
+        if args.model is not None and args.model != cfg.model:
+            raise InputError(f"--model cannot change on --resume ({args.resume} fits {cfg.model})")
     else:
         if not args.data or not args.out:
             raise InputError("radiance fit needs DATA and --out RUN (or --resume RUN)")
-        cfg = RunConfig.tiny() if args.preset == "tiny" else RunConfig.default()
+        model = args.model or "grid"
+        cfg = RunConfig.tiny(model) if args.preset == "tiny" else RunConfig.default(model)
         cfg.data = str(Path(args.data).resolve())
     flags = {"downscale": (cfg, "downscale"), "holdout_every": (cfg, "holdout_every"), "device": (cfg, "device"),
              "epochs": (cfg.fit, "epochs"), "batch_rays": (cfg.fit, "batch_rays"), "seed": (cfg.fit, "seed"),
              "background": (cfg.fit, "background"), "tv": (cfg.fit, "tv_weight"),
-             "distortion": (cfg.fit, "distortion_weight"), "grid_res": (cfg.field, "grid_res")}
+             "distortion": (cfg.fit, "distortion_weight"), "grid_res": (cfg.field, "grid_res"),
+             "budget": (cfg.fit, "budget_minutes"), "eval_every": (cfg.fit, "eval_every")}
+    flags.update({flag: (cfg.nerf, attr) for flag, attr in NERF_ATTRS.items()})
+    only = {**{flag: "nerf" for flag in NERF_ATTRS}, "grid_res": "grid", "tv": "grid", "distortion": "grid"}
     for flag, (obj, attr) in flags.items():
         value = getattr(args, flag)
         if value is not None:
-            if args.resume and flag not in ("epochs", "device"):
+            if flag in only and only[flag] != cfg.model:
+                raise InputError(f"--{flag.replace('_', '-')} applies to --model {only[flag]} only")
+            if args.resume and flag not in ("epochs", "device", "budget"):
                 raise InputError(f"--{flag.replace('_', '-')} cannot change on --resume; start a new run instead")
             setattr(obj, attr, value)
+    _frame_flags(args, cfg)
     return cfg
+
+
+def _frame_flags(args, cfg) -> None:
+    """--center X,Y,Z, --radius R and --up X,Y,Z into cfg.frame; InputError naming the flag when malformed."""
+    import math
+
+    for flag, size in (("center", 3), ("radius", 1), ("up", 3)):
+        text = getattr(args, flag)
+        if text is None:
+            continue
+        if args.resume:
+            raise InputError(f"--{flag} cannot change on --resume; start a new run instead")
+        try:
+            values = tuple(float(x) for x in text.split(","))
+        except ValueError:
+            values = ()
+        ok = len(values) == size and all(math.isfinite(v) for v in values)
+        ok = ok and (flag != "radius" or values[0] > 0) and (flag != "up" or any(values))
+        if not ok:
+            want = {"center": "3 numbers X,Y,Z", "radius": "a number > 0", "up": "3 numbers X,Y,Z, not all 0"}
+            raise InputError(f"--{flag} must be {want[flag]} (world units), got {text!r}")
+        setattr(cfg.frame, flag, values[0] if size == 1 else values)
 
 
 def _cmd_fit(args) -> int:
@@ -158,12 +222,15 @@ def _cmd_fit(args) -> int:
     backend.use_variant(cfg.device)
     from radiance.dataset import load_dataset
     from radiance.fit import fit, latest_epoch
+    from radiance.frame import describe as frame_text
 
     if args.resume and cfg.fit.epochs < latest_epoch(run_dir):
         raise InputError(f"{run_dir} already has {latest_epoch(run_dir)} epochs; --epochs must be at least that")
 
     check_writable(run_dir)
-    dataset = load_dataset(cfg.data, downscale=cfg.downscale, holdout_every=cfg.holdout_every)
+    dataset = load_dataset(cfg.data, downscale=cfg.downscale, holdout_every=cfg.holdout_every,
+                           center=cfg.frame.center, radius=cfg.frame.radius, up=cfg.frame.up)
+    print(f"scene frame: {frame_text(dataset.frame)}")
     result = fit(dataset, cfg, run_dir, resume=bool(args.resume), progress=not args.no_progress)
     last = result.metrics[-1] if result.metrics else None
     if last:
@@ -177,6 +244,9 @@ def _add_render(sub):
     p.add_argument("--epoch", type=positive, help="checkpoint epoch (default: the newest)")
     p.add_argument("--orbit", action=argparse.BooleanOptionalAction, default=True, help="render the orbit GIF")
     p.add_argument("--frames", type=positive, help="orbit frames (default 120)")
+    p.add_argument("--path", choices=["auto", "orbit", "spiral"], default="auto",
+                   help="GIF camera path: orbit (inward-facing captures), spiral (forward-facing, LLFF-style); "
+                        "auto picks from the cameras (default)")
     p.add_argument("--device", choices=["cpu", "cuda"])
     p.add_argument("--no-progress", action="store_true")
 
@@ -189,7 +259,7 @@ def _cmd_render(args) -> int:
 
     check_writable(Path(args.run))
     out = render_run(args.run, epoch=args.epoch, orbit=args.orbit, frames=args.frames,
-                     progress=not args.no_progress)
+                     progress=not args.no_progress, path=args.path)
     table = (out / "test" / "metrics.md").read_text().strip().splitlines()
     print(table[-1] if len(table) > 2 else "no held-out views")
     print(f"renders written to {out}")
@@ -227,6 +297,73 @@ def _cmd_demo(args) -> int:
     return 0
 
 
+def _add_report(sub):
+    p = sub.add_parser("report", help="an HTML page (and Markdown) of a run or a comparison: capture, poses, "
+                                      "training, results")
+    p.add_argument("source", metavar="RUN_OR_COMPARE", help="run folder (radiance fit) or comparison folder "
+                                                            "(radiance compare)")
+    p.add_argument("--out", help="HTML file to write (default RUN_OR_COMPARE/report.html); the .md and the "
+                                 "_files/ image folder go beside it")
+
+
+def _cmd_report(args) -> int:
+    from radiance.report import write_report
+
+    html, md = write_report(args.source, args.out)
+    print(f"report written to {html} (Markdown: {md})")
+    return 0
+
+
+def _add_run(sub):
+    p = sub.add_parser("run", help="photos -> poses -> fit -> render -> report, skipping stages already up to date")
+    p.add_argument("photos", help="folder of JPEG/PNG photos (never modified)")
+    p.add_argument("--out", required=True, help="scene folder: dataset, run_<model>/ and report.html")
+    p.add_argument("--model", choices=["grid", "nerf"], help="fit: voxel grid (default) or the MLP NeRF baseline")
+    p.add_argument("--epochs", type=positive, help="epochs to train (default: the preset's)")
+    size = p.add_mutually_exclusive_group()
+    size.add_argument("--res", type=positive, metavar="PX",
+                      help="train on images whose longest side is at most PX (a whole-number --downscale)")
+    size.add_argument("--downscale", type=positive, help="train on images reduced N times")
+    p.add_argument("--preset", choices=["default", "tiny"])
+    p.add_argument("--matcher", choices=["auto", "exhaustive", "sequential"], help="poses: feature matching")
+    p.add_argument("--max-size", type=positive, metavar="PX", help="poses: longest side SIFT sees")
+    p.add_argument("--per-image-camera", action="store_true", help="poses: a camera per photo")
+    for flag, kind in (("--batch-rays", positive), ("--grid-res", positive), ("--holdout-every", positive),
+                       ("--tv", float), ("--distortion", float), ("--seed", int)):
+        p.add_argument(flag, type=kind, help=f"fit: as radiance fit {flag}")
+    p.add_argument("--background", choices=["auto", "white", "black", "learned"], help="fit: background")
+    for flag, meta in (("--center", "X,Y,Z"), ("--radius", "R"), ("--up", "X,Y,Z")):
+        p.add_argument(flag, metavar=meta, help=f"fit: scene frame, as radiance fit {flag}")
+    p.add_argument("--device", choices=["cpu", "cuda"], help="fit and render: device")
+    p.add_argument("--frames", type=positive, help="render: orbit frames")
+    p.add_argument("--no-orbit", action="store_true", help="render: no orbit GIF")
+    p.add_argument("--no-progress", action="store_true", help="plain stage lines, no progress bars")
+
+
+def _flags(args, names: tuple[str, ...], switches: tuple[str, ...] = ()) -> tuple[str, ...]:
+    """Command-line words for the ``names`` options set in ``args`` and the ``switches`` turned on."""
+    out = []
+    for name in names:
+        value = getattr(args, name)
+        if value is not None:
+            out.append(f"--{name.replace('_', '-')}={value}")  # one word: a value like -1,0,2 stays a value
+    return tuple(out + [f"--{s.replace('_', '-')}" for s in switches if getattr(args, s)])
+
+
+def _cmd_run(args) -> int:
+    from radiance.pipeline import RunOptions, run_pipeline
+
+    opts = RunOptions(Path(args.photos), Path(args.out), model=args.model, epochs=args.epochs, res=args.res,
+                      poses_flags=_flags(args, ("matcher", "max_size"), ("per_image_camera",)),
+                      fit_flags=_flags(args, ("preset", "downscale", "batch_rays", "grid_res", "holdout_every", "tv",
+                                              "distortion", "seed", "background", "device", "center", "radius",
+                                              "up")),
+                      render_flags=_flags(args, ("frames", "device"), ("no_orbit",)), progress=not args.no_progress)
+    report = run_pipeline(opts, lambda argv: COMMANDS[argv[0]][1](build_parser().parse_args(argv)))
+    print(f"report: {report}")
+    return 0
+
+
 def check_writable(folder: Path) -> None:
     """InputError unless ``folder`` exists as a writable folder or can be created."""
     probe = folder
@@ -237,7 +374,8 @@ def check_writable(folder: Path) -> None:
 
 
 COMMANDS = {"info": (_add_info, _cmd_info), "synth": (_add_synth, _cmd_synth), "poses": (_add_poses, _cmd_poses),
-            "fit": (_add_fit, _cmd_fit), "render": (_add_render, _cmd_render), "demo": (_add_demo, _cmd_demo)}
+            "fit": (_add_fit, _cmd_fit), "render": (_add_render, _cmd_render), "demo": (_add_demo, _cmd_demo),
+            "report": (_add_report, _cmd_report), "run": (_add_run, _cmd_run)}
 
 
 def build_parser() -> argparse.ArgumentParser:

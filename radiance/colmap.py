@@ -107,18 +107,18 @@ def open_photo(path: Path) -> Photo:
     return Photo(path.name, path, (w, h), orientation)
 
 
-def check_sizes(photos: list[Photo], single_camera: bool) -> None:
-    """One shared camera needs one image size: InputError naming the odd photos otherwise."""
+def check_sizes(photos: list[Photo]) -> None:
+    """A dataset holds one image size: InputError naming the odd photos otherwise."""
     sizes = {}
     for p in photos:
         sizes.setdefault(p.size, []).append(p.name)
-    if len(sizes) == 1 or not single_camera:
+    if len(sizes) == 1:
         return
     main = max(sizes, key=lambda s: len(sizes[s]))
     odd = [f"{n} ({s[0]}x{s[1]})" for s, names in sizes.items() if s != main for n in names]
     raise InputError(f"photos differ in size: {len(sizes[main])} are {main[0]}x{main[1]} but "
-                     f"{', '.join(odd[:5])}{' ...' if len(odd) > 5 else ''} are not; remove or crop those, "
-                     f"or pass --per-image-camera")
+                     f"{', '.join(odd[:5])}{' ...' if len(odd) > 5 else ''} are not; remove those, or resize "
+                     f"or crop them to {main[0]}x{main[1]}")
 
 
 def stage_working_copy(photo: Photo, dst: Path) -> None:
@@ -455,7 +455,7 @@ def _prepare(photos_dir: Path, scene: Path, opts: PosesOptions):
     if len(photos) < MIN_PHOTOS:
         raise InputError(f"{photos_dir} has only {len(photos)} readable photos; structure-from-motion needs "
                          f"at least {MIN_PHOTOS}")
-    check_sizes(photos, opts.single_camera)
+    check_sizes(photos)
     if in_place and any(p.orientation != 1 for p in photos):
         odd = next(p.name for p in photos if p.orientation != 1)
         raise InputError(f"{photos_dir / odd} is EXIF-rotated, so images/ cannot be used in place; "
@@ -542,7 +542,9 @@ def _sfm(photos: list[Photo], common: dict, work: Path, stages: _Stages, opts: P
     import shutil
 
     n = len(photos)
-    camera_model = "SIMPLE_PINHOLE" if in_place else "SIMPLE_RADIAL"  # in place: images/ must fit as-is
+    # No distortion term in place (images/ must fit as they are) or per photo (undistorting each photo
+    # with its own distortion would give each its own size, and a dataset has one).
+    camera_model = "SIMPLE_PINHOLE" if in_place or not opts.single_camera else "SIMPLE_RADIAL"
     key = stages.key([(p.name, p.size, p.orientation, p.path.stat().st_size, p.path.stat().st_mtime_ns)
                       for p in photos], camera_model, opts.single_camera, opts.max_size, opts.max_features)
     if stages.finished("features", key) is None:

@@ -2,6 +2,9 @@
 
 Fine detail for grid resolution tests: rods 2 pixels wide and wires under a pixel wide at 200 px, a
 checker whose cells are about 3 pixels, and a ball with a dense small-scale dead-leaves texture.
+The checker is tinted by large dead-leaves patches: a plain checker around a 12-fold symmetric cage
+looks the same from many sides, and structure-from-motion folded the rig onto itself
+(benchmarks/poses_accuracy.py).
 """
 
 from __future__ import annotations
@@ -42,7 +45,8 @@ def build() -> dict:
 
     T = mi.ScalarTransform4f
     ball_tex = common.dead_leaves(1024, 30000, seed=21, r_min=1.5, r_max=25.0)
-    base_tex = common.checker(1024, (64, 64), (0.95, 0.85, 0.3), (0.1, 0.2, 0.45))
+    tint = common.dead_leaves(256, 1500, seed=22, r_min=3.0, r_max=40.0, saturation=(0.3, 1.0), value=(0.3, 1.0))
+    base_tex = common.checker(1024, (64, 64), (0.95, 0.85, 0.3), (0.1, 0.2, 0.45)) * np.kron(tint, np.ones((4, 4, 1)))
     ring = common.torus(CAGE_RADIUS, ROD_RADIUS, 128, 8)
     ring_mat = {"type": "diffuse", "reflectance": {"type": "rgb", "value": [0.75, 0.1, 0.08]}}
     return {

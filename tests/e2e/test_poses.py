@@ -204,3 +204,19 @@ def test_imgs2poses_script_poses_scene_images_in_place(tmp_path):
     assert rows.shape == (6, 17)
     np.testing.assert_allclose(rows[:, 4], 640) and np.testing.assert_allclose(rows[:, 9], 360)
     assert colmap_model.read_sparse_model(scene / "sparse" / "0")[0] == names
+
+
+def test_per_image_camera_gives_each_photo_its_own_intrinsics(tmp_path):
+    photos = tmp_path / "photos"
+    names = small_beer(photos, range(0, 16, 2))
+    scene = tmp_path / "scene"
+    proc = run_cli("poses", photos, "--out", scene, "--matcher", "sequential", "--per-image-camera")
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    sparse = scene / "sparse" / "0"
+    assert len(colmap_model._read_cameras_bin(sparse / "cameras.bin")) == len(names)
+    assert len({cam for _, cam, *_ in colmap_model._read_images_bin(sparse / "images.bin")}) == len(names)
+    from radiance.dataset import load_dataset
+
+    ds = load_dataset(scene)
+    focals = np.array([c.fx for c in ds.cameras])
+    assert len(ds.cameras) == len(names) and np.ptp(focals) > 0  # refined per photo, not shared

@@ -200,11 +200,10 @@ def test_open_photo_truncated_exif_and_sizes(tmp_path):
     rotated = colmap.open_photo(_jpeg(tmp_path / "r.jpg", size=(30, 40), exif_orientation=6))
     assert rotated.size == (40, 30) and rotated.orientation == 6
     plain = colmap.open_photo(good)
-    colmap.check_sizes([plain, rotated], single_camera=True)
+    colmap.check_sizes([plain, rotated])
     odd = colmap.open_photo(_jpeg(tmp_path / "odd.jpg", size=(50, 30)))
-    with pytest.raises(InputError, match=r"odd.jpg \(50x30\)"):
-        colmap.check_sizes([plain, rotated, plain, odd], single_camera=True)
-    colmap.check_sizes([plain, odd], single_camera=False)
+    with pytest.raises(InputError, match=r"odd.jpg \(50x30\) are not; remove those, or resize or crop them to 40x30"):
+        colmap.check_sizes([plain, rotated, plain, odd])
 
 
 def test_working_copy_turns_exif_rotated_photo_upright_and_leaves_input(tmp_path):
