@@ -118,6 +118,9 @@ def _add_fit(sub):
     p.add_argument("--grid-res", type=positive, help="final voxels along the box's longest axis")
     p.add_argument("--background", choices=["auto", "white", "black", "learned"])
     p.add_argument("--tv", type=float, help="total-variation weight on the density grid (sparse captures)")
+    p.add_argument("--outer-res", type=int, metavar="N",
+                   help="background grid (cells per axis) for what lies outside the box: floor, walls, room; "
+                        "0 = none (default: 64 for photos, 0 for renders with a known background)")
     p.add_argument("--distortion", type=float, help="distortion-loss weight (mip-NeRF 360; concentrates weights)")
     p.add_argument("--seed", type=int)
     p.add_argument("--device", choices=["cpu", "cuda"])
@@ -126,7 +129,8 @@ def _add_fit(sub):
     p.add_argument("--budget", type=positive_float, metavar="MINUTES",
                    help="stop after this much training time (evaluates and checkpoints the partial epoch)")
     p.add_argument("--eval-every", type=positive, metavar="STEPS", help="also evaluate every STEPS steps")
-    p.add_argument("--center", metavar="X,Y,Z", help="object centre (world) instead of where the optical axes meet")
+    p.add_argument("--center", metavar="X,Y,Z", help="object centre (world) instead of where the optical axes meet "
+                   "(write --center=-1,2,3 when X is negative)")
     p.add_argument("--radius", metavar="R", help="object region radius (world units): the box is centre +- R")
     p.add_argument("--up", metavar="X,Y,Z", help="world up direction instead of the cameras' mean up")
     nerf = p.add_argument_group("NeRF settings (--model nerf; defaults as in the paper)")
@@ -177,9 +181,11 @@ def _fit_config(args):
              "epochs": (cfg.fit, "epochs"), "batch_rays": (cfg.fit, "batch_rays"), "seed": (cfg.fit, "seed"),
              "background": (cfg.fit, "background"), "tv": (cfg.fit, "tv_weight"),
              "distortion": (cfg.fit, "distortion_weight"), "grid_res": (cfg.field, "grid_res"),
-             "budget": (cfg.fit, "budget_minutes"), "eval_every": (cfg.fit, "eval_every")}
+             "budget": (cfg.fit, "budget_minutes"), "eval_every": (cfg.fit, "eval_every"),
+             "outer_res": (cfg.field, "outer_res")}
     flags.update({flag: (cfg.nerf, attr) for flag, attr in NERF_ATTRS.items()})
-    only = {**{flag: "nerf" for flag in NERF_ATTRS}, "grid_res": "grid", "tv": "grid", "distortion": "grid"}
+    only = {**{flag: "nerf" for flag in NERF_ATTRS}, "grid_res": "grid", "tv": "grid", "distortion": "grid",
+            "outer_res": "grid"}
     for flag, (obj, attr) in flags.items():
         value = getattr(args, flag)
         if value is not None:
@@ -328,14 +334,16 @@ def _add_run(sub):
     p.add_argument("--matcher", choices=["auto", "exhaustive", "sequential"], help="poses: feature matching")
     p.add_argument("--max-size", type=positive, metavar="PX", help="poses: longest side SIFT sees")
     p.add_argument("--per-image-camera", action="store_true", help="poses: a camera per photo")
-    for flag, kind in (("--batch-rays", positive), ("--grid-res", positive), ("--holdout-every", positive),
-                       ("--tv", float), ("--distortion", float), ("--seed", int)):
+    for flag, kind in (("--batch-rays", positive), ("--grid-res", positive), ("--outer-res", int),
+                       ("--holdout-every", positive), ("--tv", float), ("--distortion", float), ("--seed", int),
+                       ("--budget", positive_float), ("--eval-every", positive)):
         p.add_argument(flag, type=kind, help=f"fit: as radiance fit {flag}")
     p.add_argument("--background", choices=["auto", "white", "black", "learned"], help="fit: background")
     for flag, meta in (("--center", "X,Y,Z"), ("--radius", "R"), ("--up", "X,Y,Z")):
         p.add_argument(flag, metavar=meta, help=f"fit: scene frame, as radiance fit {flag}")
     p.add_argument("--device", choices=["cpu", "cuda"], help="fit and render: device")
     p.add_argument("--frames", type=positive, help="render: orbit frames")
+    p.add_argument("--path", choices=["auto", "orbit", "spiral"], help="render: camera path of the GIF")
     p.add_argument("--no-orbit", action="store_true", help="render: no orbit GIF")
     p.add_argument("--no-progress", action="store_true", help="plain stage lines, no progress bars")
 
@@ -355,12 +363,46 @@ def _cmd_run(args) -> int:
 
     opts = RunOptions(Path(args.photos), Path(args.out), model=args.model, epochs=args.epochs, res=args.res,
                       poses_flags=_flags(args, ("matcher", "max_size"), ("per_image_camera",)),
-                      fit_flags=_flags(args, ("preset", "downscale", "batch_rays", "grid_res", "holdout_every", "tv",
-                                              "distortion", "seed", "background", "device", "center", "radius",
-                                              "up")),
-                      render_flags=_flags(args, ("frames", "device"), ("no_orbit",)), progress=not args.no_progress)
+                      fit_flags=_flags(args, ("preset", "downscale", "batch_rays", "grid_res", "outer_res",
+                                              "holdout_every", "tv", "distortion", "seed", "background", "budget",
+                                              "eval_every", "device", "center", "radius", "up")),
+                      render_flags=_flags(args, ("frames", "path", "device"), ("no_orbit",)),
+                      progress=not args.no_progress)
     report = run_pipeline(opts, lambda argv: COMMANDS[argv[0]][1](build_parser().parse_args(argv)))
     print(f"report: {report}")
+    return 0
+
+
+def _add_compare(sub):
+    p = sub.add_parser("compare", help="fit several models on one dataset; PSNR/SSIM, speed and memory side by side")
+    p.add_argument("data", help="dataset folder")
+    p.add_argument("--out", required=True, help="comparison folder: <model>/ runs, summary.md/json, plots")
+    p.add_argument("--models", default="grid,nerf", help="models, comma-separated (default grid,nerf)")
+    p.add_argument("--epochs", default="10,15,20", help="epochs to report, comma-separated (default 10,15,20)")
+    p.add_argument("--budget", type=positive_float, metavar="MINUTES", help="training time per model at most")
+    p.add_argument("--preset", choices=["default", "tiny"], default="default")
+    p.add_argument("--eval-every", type=positive, metavar="STEPS", help="also evaluate every STEPS steps")
+    p.add_argument("--downscale", type=positive, help="train on images reduced N times")
+    p.add_argument("--device", choices=["cpu", "cuda"])
+    p.add_argument("--no-progress", action="store_true")
+
+
+def _cmd_compare(args) -> int:
+    from radiance import backend
+    from radiance.compare import compare, parse_epochs, parse_models
+
+    models, epochs = parse_models(args.models), parse_epochs(args.epochs)
+    backend.use_variant(args.device or "cpu")
+    check_writable(Path(args.out))
+    flags = list(_flags(args, ("eval_every", "downscale", "device")))
+    out = compare(args.data, models, args.out, epochs, budget=args.budget, preset=args.preset,
+                  flags={m: flags for m in models}, progress=not args.no_progress)
+    summary = json.loads((out / "summary.json").read_text())
+    for model, r in summary["runs"].items():
+        print(f"{model}: {r['final']['psnr']:.2f} dB after {r['final']['train_s']:.1f} s of training "
+              f"({r['epochs_trained']:.3g} epochs, {r['rays_per_s']:.0f} rays/s)")
+    print(f"{summary['comparison']}: {summary['reason']}")
+    print(f"summary written to {out / 'summary.md'}")
     return 0
 
 
@@ -375,7 +417,8 @@ def check_writable(folder: Path) -> None:
 
 COMMANDS = {"info": (_add_info, _cmd_info), "synth": (_add_synth, _cmd_synth), "poses": (_add_poses, _cmd_poses),
             "fit": (_add_fit, _cmd_fit), "render": (_add_render, _cmd_render), "demo": (_add_demo, _cmd_demo),
-            "report": (_add_report, _cmd_report), "run": (_add_run, _cmd_run)}
+            "report": (_add_report, _cmd_report), "run": (_add_run, _cmd_run),
+            "compare": (_add_compare, _cmd_compare)}
 
 
 def build_parser() -> argparse.ArgumentParser:

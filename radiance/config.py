@@ -21,6 +21,9 @@ class FieldConfig:
     view_freqs: positional-encoding frequencies of the viewing direction fed to the decoder.
     alpha_init: opacity of one first-resolution march step in an untrained grid (sets the softplus shift;
         small = empty). Keep it above FitConfig.weight_threshold, or no sample reaches the colour MLP.
+    outer_res: cells per axis of the background grid over the contracted space outside the box
+        (0: no background model, the box is all there is; -1: 64 for photos, 0 for datasets with a
+        known background colour such as synth renders); outer_samples: its samples per ray.
     """
 
     grid_res: int = 160
@@ -30,6 +33,8 @@ class FieldConfig:
     layers: int = 2
     view_freqs: int = 4
     alpha_init: float = 4e-3
+    outer_res: int = -1
+    outer_samples: int = 64
 
 
 @dataclass
@@ -42,6 +47,9 @@ class FitConfig:
     occupancy_threshold: a cell is empty when its (dilated) per-step opacity is below this.
     occupancy_every: steps between occupancy-grid refreshes; occupancy_start: epochs before the first.
     distortion_weight: weight of mip-NeRF 360's distortion loss (concentrates each ray's weight).
+    budget_minutes: stop training after this many minutes of training time (0: no limit); the stop
+        evaluates and checkpoints the partial epoch. eval_every: steps between extra held-out evaluations
+        inside an epoch (0: at epoch ends only), for finer quality-against-time curves.
     """
 
     epochs: int = 20
@@ -59,6 +67,30 @@ class FitConfig:
     occupancy_start: float = 0.1
     background: str = "auto"
     seed: int = 0
+    budget_minutes: float = 0.0
+    eval_every: int = 0
+
+
+@dataclass
+class NerfConfig:
+    """The MLP NeRF baseline (``model = "nerf"``); defaults are the paper's (Mildenhall et al. 2020).
+
+    pos_freqs, dir_freqs: positional-encoding frequencies of positions and view directions.
+    layers, width: the trunk; skip: trunk layer (0-based) after which the encoded position is concatenated
+        again (the reference code's skips=[4]); dir_width: the direction branch.
+    coarse_samples: stratified samples per ray; fine_samples: importance samples added for the fine net.
+    lr: Adam learning rate (decays by FitConfig.lr_decay over the run).
+    """
+
+    pos_freqs: int = 10
+    dir_freqs: int = 4
+    layers: int = 8
+    width: int = 256
+    skip: int = 4
+    dir_width: int = 128
+    coarse_samples: int = 64
+    fine_samples: int = 128
+    lr: float = 5e-4
 
 
 @dataclass
@@ -69,6 +101,18 @@ class RenderConfig:
     orbit: bool = True
     orbit_frames: int = 120
     orbit_res: int = 0
+
+
+@dataclass
+class FrameConfig:
+    """Overrides of the scene frame found from the cameras (radiance.frame); None keeps the found value.
+
+    center: (x, y, z) world point; radius: world units (the box is centre +- radius); up: world vector.
+    """
+
+    center: tuple[float, float, float] | None = None
+    radius: float | None = None
+    up: tuple[float, float, float] | None = None
 
 
 @dataclass
@@ -83,14 +127,25 @@ class RunConfig:
     field: FieldConfig = dataclasses.field(default_factory=FieldConfig)
     fit: FitConfig = dataclasses.field(default_factory=FitConfig)
     render: RenderConfig = dataclasses.field(default_factory=RenderConfig)
+    nerf: NerfConfig = dataclasses.field(default_factory=NerfConfig)
+    frame: FrameConfig = dataclasses.field(default_factory=FrameConfig)
 
     @staticmethod
-    def default() -> RunConfig:
+    def default(model: str = "grid") -> RunConfig:
+        """The full-size settings; for ``model="nerf"`` the paper's 1024-ray batches and smaller render
+        chunks (a chunk's 192 samples per ray hold ~90 encoded inputs each)."""
+        if model == "nerf":
+            return RunConfig(model="nerf", fit=FitConfig(batch_rays=1024), render=RenderConfig(chunk_rays=4096))
         return RunConfig()
 
     @staticmethod
-    def tiny() -> RunConfig:
-        """Seconds-long fits of 32x32 scenes, for tests."""
+    def tiny(model: str = "grid") -> RunConfig:
+        """Seconds-long fits of 32x32 scenes, for tests (for NeRF: a 3 x 64 trunk, 32 + 32 samples)."""
+        if model == "nerf":
+            return RunConfig(model="nerf", fit=FitConfig(epochs=6, batch_rays=512),
+                             render=RenderConfig(chunk_rays=2048, orbit_frames=8),
+                             nerf=NerfConfig(pos_freqs=6, dir_freqs=2, layers=3, width=64, skip=1, dir_width=32,
+                                             coarse_samples=32, fine_samples=32, lr=5e-3))
         return RunConfig(field=FieldConfig(grid_res=32, grid_res_start=16, features=6, hidden=32, alpha_init=2e-2),
                          fit=FitConfig(epochs=6, batch_rays=512, upsample_epochs=(2.0,), occupancy_start=2.0,
                                        occupancy_every=4, weight_threshold=1e-4),
@@ -102,12 +157,15 @@ class RunConfig:
     @staticmethod
     def from_json(text: str) -> RunConfig:
         raw = json.loads(text)
-        parts = {"field": FieldConfig, "fit": FitConfig, "render": RenderConfig}
+        parts = {"field": FieldConfig, "fit": FitConfig, "render": RenderConfig, "nerf": NerfConfig,
+                 "frame": FrameConfig}
         kwargs = {k: v for k, v in raw.items() if k not in parts}
         for key, cls in parts.items():
             values = dict(raw.get(key, {}))
             if key == "fit" and "upsample_epochs" in values:
                 values["upsample_epochs"] = tuple(values["upsample_epochs"])
+            if key == "frame":
+                values.update({k: tuple(values[k]) for k in ("center", "up") if values.get(k) is not None})
             kwargs[key] = cls(**values)
         return RunConfig(**kwargs)
 

@@ -35,6 +35,8 @@ import PIL.ImageOps
 
 from radiance.camera import Camera, from_llff_rows, from_transforms_frame, project
 from radiance.errors import InputError
+from radiance.frame import SceneFrame, resolve
+from radiance.frame import describe as frame_text  # (named so: describe() below is this module's own)
 
 IMAGE_EXTS = (".png", ".jpg", ".jpeg", ".tif", ".tiff", ".bmp", ".webp")
 HOLDOUT_EVERY = 8  # LLFF / mip-NeRF 360 convention
@@ -54,10 +56,12 @@ class Dataset:
     cameras: (N,) Camera, OpenCV axes, world units.
     images: (N, H, W, 3) float32 sRGB-encoded in [0, 1] (RGBA already composited over the background).
     train, test: int64 indices into names; disjoint.
-    bbox: (2, 3) float64 world-space [min, max] of the region to model, or None when unknown.
+    bbox: (2, 3) float64 world-space [min, max] of the region to model (a synth scene's exact box, else the
+        frame's: radiance.frame.scene_bbox), or None when unknown.
     bounds: (N, 2) float64 near/far distance per image (world units), or None when unknown.
     background: (3,) float64 sRGB in [0, 1] known to lie behind the scene (what RGBA images were composited
         over, or a synth scene's environment), or None when the photos show a real background.
+    frame: the scene frame (object centre, radius, up, forward-facing; radiance.frame), or None when unknown.
     """
 
     root: Path
@@ -70,6 +74,7 @@ class Dataset:
     bbox: np.ndarray | None = None
     bounds: np.ndarray | None = None
     background: np.ndarray | None = None
+    frame: SceneFrame | None = None
 
     @property
     def height(self) -> int:
@@ -86,7 +91,8 @@ class _Plan:
 
     paths: (N,) image files; cameras: (N,) Camera at those files' resolution; factor: the box-average
     still to apply (1 when an images_N/ folder already holds downscaled photos); source, split_rule: words
-    for describe(); background: the format's own (synth). Other fields as in Dataset.
+    for describe(); background: the format's own (synth); points: (P, 3) sparse world points (COLMAP).
+    Other fields as in Dataset.
     """
 
     format: str
@@ -101,6 +107,7 @@ class _Plan:
     bbox: np.ndarray | None = None
     bounds: np.ndarray | None = None
     background: np.ndarray | None = None
+    points: np.ndarray | None = None
 
 
 @dataclass(frozen=True)
@@ -117,18 +124,20 @@ class _Frame:
 # ---------------------------------------------------------------- public API
 
 def load_dataset(path, downscale: int = 1, holdout_every: int | None = None,
-                 background=(1.0, 1.0, 1.0)) -> Dataset:
+                 background=(1.0, 1.0, 1.0), center=None, radius=None, up=None) -> Dataset:
     """Read a dataset folder; its format (synth, LLFF, transforms.json, COLMAP) is detected from its files.
 
     downscale: whole number N; images are cropped to multiples of N and N x N box-averaged, cameras follow
         (Camera.scaled). For LLFF, an existing images_N/ folder is used instead.
     holdout_every: K holds out index % K == 0 instead of the format's own split.
     background: (3,) sRGB in [0, 1] that RGBA images are composited over (white: NeRF-synthetic's).
+    center (3,), radius, up (3,): override the scene frame found from the cameras (radiance.frame.resolve).
     Raises InputError (one line naming the file and the fix) on any bad input.
     """
     root = Path(path)
     factor = _whole_number(downscale, "downscale", 1)
     plan = _scan(root, factor)
+    frame, bbox = _frame(root, plan, center, radius, up)
     train, test = _split(root, plan, holdout_every)
     cam0 = plan.cameras[0]
     if min(cam0.width, cam0.height) < plan.factor:
@@ -137,7 +146,7 @@ def load_dataset(path, downscale: int = 1, holdout_every: int | None = None,
     images, composited = _read_images(plan.paths, bg, plan.factor)
     cameras = tuple(c.scaled(plan.factor) for c in plan.cameras) if plan.factor > 1 else plan.cameras
     known_bg = bg.astype(np.float64) if composited else plan.background
-    return Dataset(root, plan.format, plan.names, cameras, images, train, test, plan.bbox, plan.bounds, known_bg)
+    return Dataset(root, plan.format, plan.names, cameras, images, train, test, bbox, plan.bounds, known_bg, frame)
 
 
 def describe(path) -> str:
@@ -150,12 +159,15 @@ def describe(path) -> str:
     with_alpha = sum(_decode(p, np.ones(3, np.float32))[1] for p in plan.paths)
     cam0 = plan.cameras[0]
     centres = np.array([c.center for c in plan.cameras])
+    frame, bbox = _frame(root, plan)
+    box_from = "manifest.json" if plan.bbox is not None else "the frame"
     rows = [("dataset", str(root)), ("format", f"{plan.format} ({plan.source})"),
             ("images", f"{len(plan.paths)} x {cam0.width}x{cam0.height} px"),
             ("split", f"{len(plan.train)} train, {len(plan.test)} test ({plan.split_rule})"),
             ("camera", _intrinsics_summary(plan.cameras)),
             ("centres", f"{_vec(centres.min(0))} .. {_vec(centres.max(0))} (world units)"),
-            ("bbox", "unknown" if plan.bbox is None else f"{_vec(plan.bbox[0])} .. {_vec(plan.bbox[1])}")]
+            ("frame", frame_text(frame)),
+            ("bbox", "unknown" if bbox is None else f"{_vec(bbox[0])} .. {_vec(bbox[1])} (from {box_from})")]
     if plan.bounds is None:
         rows.append(("near/far", "unknown"))
     else:
@@ -167,6 +179,14 @@ def describe(path) -> str:
     elif plan.background is not None:
         rows.append(("backdrop", f"{_vec(plan.background)} sRGB"))
     return "\n".join(f"{key:9s} {value}" for key, value in rows)
+
+
+def _frame(root: Path, plan: _Plan, center=None, radius=None, up=None):
+    """(SceneFrame or None, (2, 3) bbox or None) of a plan, overrides applied; InputError on a bad override."""
+    try:
+        return resolve(plan.cameras, plan.points, plan.bounds, plan.bbox, center, radius, up)
+    except ValueError as exc:
+        raise InputError(f"{root}: {exc} (--center X,Y,Z, --radius R, --up X,Y,Z)") from None
 
 
 # ---------------------------------------------------------------- detection and splits
@@ -403,7 +423,7 @@ def _scan_colmap(root: Path, downscale: int) -> _Plan:
     train, test = _holdout(len(paths), HOLDOUT_EVERY)
     bounds = _point_bounds(model.cameras, model.points, model.point_ids_per_image)
     return _Plan("colmap", f"{sparse.relative_to(root).as_posix()}/ + images/", paths, tuple(model.names), cams,
-                 train, test, "every 8th held out", downscale, None, bounds)
+                 train, test, "every 8th held out", downscale, None, bounds, points=model.points)
 
 
 def _point_bounds(cameras, points: np.ndarray, ids_per_image) -> np.ndarray | None:

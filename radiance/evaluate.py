@@ -72,6 +72,32 @@ def orbit_cameras(cameras, center, n_frames: int, size: int = 0) -> list:
             for pose in orbit_poses(center, float(dist.mean()), elevation, n_frames, up=up)]
 
 
+def path_cameras(dataset, path: str, center, n_frames: int, size: int = 0) -> list:
+    """The GIF's n_frames Cameras: path 'orbit', 'spiral' or 'auto' (spiral for a forward-facing frame).
+
+    A synth scene orbits ``center`` (the box centre) as orbit_cameras does; a real capture circles its photos'
+    loop (frame.orbit_path). The spiral (frame.spiral_path) needs near/far bounds. size: width in pixels
+    (0 = the photos'). InputError for a spiral without bounds.
+    """
+    from radiance import frame as scene
+    from radiance.errors import InputError
+
+    f = dataset.frame
+    if path == "auto":
+        path = "spiral" if f is not None and f.forward_facing else "orbit"
+    if path == "spiral":
+        if dataset.bounds is None:
+            raise InputError(f"{dataset.root}: --path spiral needs near/far bounds (poses_bounds.npy or a COLMAP "
+                             "model); use --path orbit")
+        return scene.spiral_path(dataset.cameras, dataset.bounds, n_frames, size, up=None if f is None else f.up)
+    if dataset.format != "synth" and f is not None:
+        try:
+            return scene.orbit_path(dataset.cameras, f, n_frames, size)
+        except ValueError:  # centres on a line: no plane to circle in
+            center = f.center
+    return orbit_cameras(dataset.cameras, center, n_frames, size)
+
+
 def write_gif(path, frames: list[np.ndarray], fps: int = 24) -> list[str]:
     """Write uint8 frames as a looping GIF, and an MP4 beside it when imageio's ffmpeg plugin is present.
 
@@ -117,8 +143,9 @@ def write_view(folder: Path, stem: str, rgb, depth, truth) -> dict:
 
 
 def render_run(run_dir, epoch: int | None = None, orbit: bool = True, frames: int | None = None,
-               progress: bool = True) -> Path:
-    """Render a fitted run's held-out views (and orbit GIF) into RUN/render/; returns that folder.
+               progress: bool = True, path: str = "auto") -> Path:
+    """Render a fitted run's held-out views (and orbit GIF on ``path``: see path_cameras) into RUN/render/;
+    returns that folder.
 
     Everything is written to a temporary folder first and moved into place at the end.
     """
@@ -150,7 +177,7 @@ def render_run(run_dir, epoch: int | None = None, orbit: bool = True, frames: in
         writer.writerows(rows)
     if orbit:
         n_frames = cfg.render.orbit_frames if frames is None else frames
-        cams = orbit_cameras(dataset.cameras, field.center, n_frames, cfg.render.orbit_res)
+        cams = path_cameras(dataset, path, field.center, n_frames, cfg.render.orbit_res)
         images = [to_uint8(render_image(field, cam, background, cfg.render.chunk_rays)[0])
                   for cam in tqdm(cams, desc="orbit", disable=not progress)]
         write_gif(tmp / "orbit.gif", images)

@@ -6,6 +6,14 @@ sigma = softplus(raw + shift) * density_scale (1 / world unit), as in DVGO: inte
 and then activating gives sharp surfaces inside a cell. ``shift`` makes an untrained grid almost empty
 (opacity ``alpha_init`` per march step). Colour = sigmoid(MLP(features, PE(view direction))).
 The optimizer owns the parameters; ``load`` hands them to the field before each render.
+
+Background (cfg.outer_res > 0): space outside the box is contracted into a shell around it, as in
+mip-NeRF 360 and DVGO v2 (x = (p - centre) / half-extent; where m = max|x_i| > 1, x -> (2 - 1/m) x / m, so
+everything out to infinity lands in the shell between [-1, 1]^3 and [-2, 2]^3), and a coarse outer density + feature grid over
+[-2, 2]^3 explains it, decoded by the same MLP. Rays sample it evenly in disparity, so a floor, walls
+or a far room are modelled there instead of as floaters inside the box. An outer sample's raw density is
+its optical depth directly (softplus(raw + outer_shift)): samples are about evenly spaced in contracted
+space, so one value per sample plays the role of density x step.
 """
 
 from __future__ import annotations
@@ -19,7 +27,8 @@ from scipy.ndimage import maximum_filter
 
 from radiance.config import FieldConfig
 from radiance.mlp import MLP
-from radiance.render import RayOutput, composite_weights, distortion, march, ray_sum, sigmoid, softplus
+from radiance.render import (RayOutput, composite_weights, distortion, march, march_unbounded, ray_sum, sigmoid,
+                             softplus)
 
 MLP_KEY = "mlp.weights"
 
@@ -60,7 +69,7 @@ class VoxelField:
     """
 
     def __init__(self, cfg: FieldConfig, box_min, box_max, seed: int = 0, step_ratio: float = 0.5,
-                 weight_threshold: float = 1e-4, distortion_weight: float = 0.0):
+                 weight_threshold: float = 1e-4, distortion_weight: float = 0.0, outer_near: float = 0.0):
         self.cfg = cfg
         self.step_ratio = step_ratio  # march step, in voxels of the current grid
         self.weight_threshold = weight_threshold  # samples below it skip the colour MLP
@@ -80,6 +89,15 @@ class VoxelField:
         self.feature_tex = mi.Texture3f(dr.zeros(mi.TensorXf, (*shape, cfg.features)), use_accel=False)
         self.occupancy = np.ones(shape, dtype=bool)
         self._occ_array = mi.Bool(self.occupancy.ravel())
+        # background: outer grid over the contracted shell, sampled from outer_near (world units) outwards
+        self.outer = cfg.outer_res > 0
+        self.outer_near = outer_near if outer_near > 0 else 0.05 * extent
+        self.outer_shift = math.log(math.expm1(-math.log(1 - cfg.alpha_init)))
+        outer_shape = (cfg.outer_res,) * 3 if self.outer else (2, 2, 2)
+        self.outer_density_tex = mi.Texture3f(dr.zeros(mi.TensorXf, (*outer_shape, 1)), use_accel=False)
+        self.outer_feature_tex = mi.Texture3f(dr.zeros(mi.TensorXf, (*outer_shape, cfg.features)), use_accel=False)
+        self.outer_occupancy = np.ones(outer_shape, dtype=bool)
+        self._outer_occ_array = mi.Bool(self.outer_occupancy.ravel())
 
     @property
     def shape(self) -> tuple[int, int, int]:
@@ -97,14 +115,20 @@ class VoxelField:
 
     def initial_params(self) -> dict:
         """Parameters for the optimizer: density (Z, Y, X, 1), features (Z, Y, X, C), MLP weights."""
-        return {"density": self.density_tex.tensor(), "features": self.feature_tex.tensor(),
-                MLP_KEY: self.mlp.initial}
+        params = {"density": self.density_tex.tensor(), "features": self.feature_tex.tensor(),
+                  MLP_KEY: self.mlp.initial}
+        if self.outer:
+            params.update(outer_density=self.outer_density_tex.tensor(), outer_features=self.outer_feature_tex.tensor())
+        return params
 
     def load(self, params) -> None:
         """Take the current parameter values (from the optimizer) for the next render."""
         self.density_tex.set_tensor(params["density"])
         self.feature_tex.set_tensor(params["features"])
         self.mlp_weights = params[MLP_KEY]
+        if self.outer:
+            self.outer_density_tex.set_tensor(params["outer_density"])
+            self.outer_feature_tex.set_tensor(params["outer_features"])
 
     def upsampled(self, params, res: int) -> dict:
         """New density/feature tensors resampled to ``res`` cells on the longest axis (also sets self.res)."""
@@ -120,23 +144,40 @@ class VoxelField:
         """World points -> the box's unit cube."""
         return (p - mi.Point3f(self.box_min)) / mi.Point3f(self.box_max - self.box_min)
 
+    def outer_unit(self, p: mi.Point3f) -> mi.Point3f:
+        """World points -> the outer grid's unit cube, through the contraction (see the module docstring)."""
+        half = 0.5 * (self.box_max - self.box_min)
+        x = (p - mi.Point3f(self.center)) / mi.Point3f(half)
+        m = dr.maximum(dr.max(dr.abs(x)), 1.0)
+        return ((2.0 - 1.0 / m) * x / m + 2.0) * 0.25
+
     def occupied(self, p: mi.Point3f) -> mi.Bool:
         """Occupancy-grid test of world points (nearest cell)."""
-        z, y, x = self.shape
-        u = self.unit(p)
-        ix = mi.UInt32(dr.clip(mi.Int32(u.x * x), 0, x - 1))
-        iy = mi.UInt32(dr.clip(mi.Int32(u.y * y), 0, y - 1))
-        iz = mi.UInt32(dr.clip(mi.Int32(u.z * z), 0, z - 1))
-        return dr.gather(mi.Bool, self._occ_array, (iz * y + iy) * x + ix)
+        return _occupied(self._occ_array, self.shape, self.unit(p))
+
+    def occupied_outer(self, p: mi.Point3f) -> mi.Bool:
+        """Outer occupancy-grid test of world points outside the box."""
+        return _occupied(self._outer_occ_array, self.outer_occupancy.shape, self.outer_unit(p))
 
     def sigma(self, p: mi.Point3f) -> mi.Float:
         """Density (1 / world unit) at world points."""
         raw = self.density_tex.eval(self.unit(p))[0]
         return softplus(raw + self.shift) * self.density_scale
 
-    def color(self, p: mi.Point3f, d: mi.Array3f) -> mi.Array3f:
-        """Colour (sRGB-encoded, [0, 1]) at world points seen along unit directions d."""
-        feats = self.feature_tex.eval(self.unit(p))
+    def outer_tau(self, p: mi.Point3f, active: mi.Bool) -> mi.Float:
+        """Optical depth of the outer samples at world points p (where active)."""
+        raw = self.outer_density_tex.eval(self.outer_unit(p), active)[0]
+        return softplus(raw + self.outer_shift)
+
+    def color(self, p: mi.Point3f, d: mi.Array3f, outer: mi.Bool | None = None) -> mi.Array3f:
+        """Colour (sRGB-encoded, [0, 1]) at world points seen along unit directions d; ``outer`` marks
+        points decoded from the outer grid's features."""
+        if outer is None:
+            feats = self.feature_tex.eval(self.unit(p))
+        else:
+            inner = self.feature_tex.eval(self.unit(p), ~outer)
+            far = self.outer_feature_tex.eval(self.outer_unit(p), outer)
+            feats = [dr.select(outer, b, a) for a, b in zip(inner, far)]
         out = self.mlp(self.mlp_weights, [*feats, *encode_direction(d, self.cfg.view_freqs)])
         return sigmoid(mi.Array3f(out[0], out[1], out[2]))
 
@@ -155,6 +196,13 @@ class VoxelField:
         if not self.occupancy.any():  # an untrained (empty) grid: keep marching everywhere
             self.occupancy[:] = True
         self._occ_array = mi.Bool(self.occupancy.ravel())
+        if self.outer:
+            x = np.asarray(params["outer_density"])[..., 0] + self.outer_shift
+            alpha = 1.0 - np.exp(-(np.maximum(x, 0) + np.log1p(np.exp(-np.abs(x)))))
+            self.outer_occupancy = maximum_filter(alpha, size=3, mode="nearest") >= threshold
+            if not self.outer_occupancy.any():
+                self.outer_occupancy[:] = True
+            self._outer_occ_array = mi.Bool(self.outer_occupancy.ravel())
         return float(self.occupancy.mean())
 
     # ------------------------------------------------------------ rendering
@@ -167,7 +215,11 @@ class VoxelField:
         step = self.step * self.step_ratio
         diag = float(np.linalg.norm(self.box_max - self.box_min))
         max_samples = int(math.ceil(diag / step)) + 1
-        s = march(origins, dirs, self.box_min, self.box_max, step, max_samples, jitter, self.occupied)
+        if self.outer:
+            s = march_unbounded(origins, dirs, self.box_min, self.box_max, step, max_samples, self.cfg.outer_samples,
+                                self.outer_near, jitter, self.occupied, self.occupied_outer)
+        else:
+            s = march(origins, dirs, self.box_min, self.box_max, step, max_samples, jitter, self.occupied)
         n_density = dr.width(s.ray)
         if n_density == 0:
             zero = dr.zeros(mi.Float, n_rays)
@@ -175,7 +227,11 @@ class VoxelField:
                              n_density=0, n_color=0)
         d = dr.gather(mi.Array3f, dirs, s.ray)
         p = dr.gather(mi.Array3f, origins, s.ray) + s.t * d
-        w = composite_weights(s.ray, self.sigma(p) * step, n_rays)
+        if self.outer:
+            tau = dr.select(s.outer, self.outer_tau(p, s.outer), self.sigma(p) * step)
+        else:
+            tau = self.sigma(p) * step
+        w = composite_weights(s.ray, tau, n_rays)
         opacity = ray_sum(w, s.ray, n_rays)
         depth = ray_sum(w * s.t, s.ray, n_rays)
         # Only samples that contribute get the MLP (the costly part): compact them.
@@ -184,7 +240,8 @@ class VoxelField:
         rgb = dr.zeros(mi.Array3f, n_rays)
         if n_color:
             ray_c = dr.gather(mi.UInt32, s.ray, sel)
-            c = self.color(dr.gather(mi.Array3f, p, sel), dr.gather(mi.Array3f, d, sel))
+            outer = dr.gather(mi.Bool, s.outer, sel) if self.outer else None
+            c = self.color(dr.gather(mi.Array3f, p, sel), dr.gather(mi.Array3f, d, sel), outer)
             w_c = dr.gather(mi.Float, w, sel, mode=dr.ReduceMode.Local)  # Local: see render.sum_before
             rgb = ray_sum(w_c * c, ray_c, n_rays)
         rgb = rgb + (1.0 - opacity) * background
@@ -211,7 +268,13 @@ class VoxelField:
         """Plain arrays that rebuild this field (for npz checkpoints)."""
         return {"density": np.asarray(params["density"]), "features": np.asarray(params["features"]),
                 "mlp": np.asarray(params[MLP_KEY]), "res": np.array(self.res),
-                "occupancy": self.occupancy}
+                "occupancy": self.occupancy, **self._outer_state(params)}
+
+    def _outer_state(self, params) -> dict[str, np.ndarray]:
+        if not self.outer:
+            return {}
+        return {"outer_density": np.asarray(params["outer_density"]),
+                "outer_features": np.asarray(params["outer_features"]), "outer_occupancy": self.outer_occupancy}
 
     def params_from_state(self, state: dict) -> dict:
         """Parameters (for the optimizer) from ``state``'s arrays; also restores res and occupancy."""
@@ -224,5 +287,22 @@ class VoxelField:
         weights = type(current)(state["mlp"].astype(np.float32))
         if dr.width(weights) != dr.width(current):
             raise ValueError(f"MLP has {dr.width(weights)} weights, the config needs {dr.width(current)}")
-        return {"density": mi.TensorXf(state["density"].astype(np.float32)),
-                "features": mi.TensorXf(state["features"].astype(np.float32)), MLP_KEY: weights}
+        params = {"density": mi.TensorXf(state["density"].astype(np.float32)),
+                  "features": mi.TensorXf(state["features"].astype(np.float32)), MLP_KEY: weights}
+        if self.outer:
+            if "outer_density" not in state:
+                raise ValueError("the checkpoint has no background grid, the config asks for one")
+            self.outer_occupancy = np.asarray(state["outer_occupancy"], dtype=bool)
+            self._outer_occ_array = mi.Bool(self.outer_occupancy.ravel())
+            params.update(outer_density=mi.TensorXf(state["outer_density"].astype(np.float32)),
+                          outer_features=mi.TensorXf(state["outer_features"].astype(np.float32)))
+        return params
+
+
+def _occupied(occ: mi.Bool, shape: tuple[int, int, int], u: mi.Point3f) -> mi.Bool:
+    """Nearest-cell lookup of a flat (Z, Y, X) occupancy array at unit-cube points u."""
+    z, y, x = shape
+    ix = mi.UInt32(dr.clip(mi.Int32(u.x * x), 0, x - 1))
+    iy = mi.UInt32(dr.clip(mi.Int32(u.y * y), 0, y - 1))
+    iz = mi.UInt32(dr.clip(mi.Int32(u.z * z), 0, z - 1))
+    return dr.gather(mi.Bool, occ, (iz * y + iy) * x + ix)

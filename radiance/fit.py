@@ -5,6 +5,8 @@ ckpt/epoch_NNN.npz (plain arrays: field, optimizer moments, step; written to a t
 renamed, so a kill never leaves a half-written one). ``resume=True`` continues from the newest.
 Each step is one evaluation: render, loss, backward, Adam. Values that change per step (batch offset,
 jitter seed, learning rates) are opaque so the steady state compiles no new kernels.
+The model is cfg.model: "grid" (VoxelField) or "nerf" (MlpField, radiance.nerf); both implement ``Field``.
+Grid-only steps (resolution schedule, occupancy, TV) run for the grid alone; NeRF adds its coarse loss.
 """
 
 from __future__ import annotations
@@ -15,8 +17,9 @@ import math
 import os
 import re
 import time
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 from pathlib import Path
+from typing import Protocol
 
 import drjit as dr
 import mitsuba as mi
@@ -29,9 +32,33 @@ from radiance.dataset import Dataset
 from radiance.errors import InputError
 from radiance.evaluate import psnr, ssim
 from radiance.field import MLP_KEY, VoxelField
-from radiance.render import camera_rays, render_image, sigmoid, to_rays
+from radiance.nerf import COARSE_KEY, FINE_KEY, MlpField
+from radiance.render import RayOutput, camera_rays, render_image, sigmoid, to_rays
 
-GRID_KEYS = ("density", "features")
+GRID_KEYS = ("density", "features", "outer_density", "outer_features")
+MODELS = ("grid", "nerf")
+
+
+class Field(Protocol):
+    """What the trainer and renderer need of a model (VoxelField, MlpField).
+
+    Parameters live in the optimizer (a dict-like of Dr.Jit arrays); ``load`` hands them over before
+    a render; ``state`` / ``params_from_state`` convert them to and from plain numpy arrays.
+    """
+
+    @property
+    def center(self) -> np.ndarray: ...  # (3,) world-space centre of the modelled box
+
+    def initial_params(self) -> dict: ...
+
+    def load(self, params) -> None: ...
+
+    def render(self, origins: mi.Array3f, dirs: mi.Array3f, jitter: mi.Float,
+               background: mi.Array3f) -> RayOutput: ...
+
+    def state(self, params) -> dict[str, np.ndarray]: ...
+
+    def params_from_state(self, state: dict) -> dict: ...
 
 
 @dataclass(frozen=True)
@@ -48,6 +75,7 @@ class Metrics:
     samples_per_s: float
     grid_res: int
     color_samples_per_ray: float = 0.0
+    epoch_fraction: float = 1.0  # < 1: taken inside the epoch (eval_every) or at a budget stop
 
 
 @dataclass(frozen=True)
@@ -147,17 +175,40 @@ def make_optimizer(cfg: RunConfig, params: dict, background) -> Adam:
 def set_learning_rates(opt: Adam, cfg: RunConfig, progress: float) -> None:
     """Exponential decay to lr_decay x the initial rates at progress 1 (fraction of all steps)."""
     scale = cfg.fit.lr_decay ** min(progress, 1.0)
-    rates = {key: cfg.fit.lr_grid * scale for key in GRID_KEYS}
-    rates[MLP_KEY] = cfg.fit.lr_mlp * scale
+    if cfg.model == "nerf":
+        base = cfg.nerf.lr
+        rates = {COARSE_KEY: base * scale, FINE_KEY: base * scale}
+    else:
+        base = cfg.fit.lr_mlp
+        rates = {key: cfg.fit.lr_grid * scale for key in GRID_KEYS if key in opt}
+        rates[MLP_KEY] = base * scale
     if "background" in opt:
-        rates["background"] = cfg.fit.lr_mlp * 10 * scale
+        rates["background"] = base * 10 * scale
     opt.set_learning_rate(rates)
 
 
-def make_field(cfg: RunConfig, dataset: Dataset) -> VoxelField:
+def outer_resolution(cfg: RunConfig, dataset: Dataset) -> int:
+    """Cells per axis of the background grid: cfg.field.outer_res, or for -1 (auto) 64 when the dataset has
+    no known background colour (photos of a real place) and 0 when it has one (synth renders)."""
+    if cfg.field.outer_res >= 0:
+        return cfg.field.outer_res
+    return 0 if dataset.background is not None else 64
+
+
+def make_field(cfg: RunConfig, dataset: Dataset) -> Field:
+    """The model cfg.model names, over the dataset's scene box (see scene_box)."""
+    if cfg.model not in MODELS:
+        raise InputError(f"unknown model {cfg.model!r}; use one of {', '.join(MODELS)}")
     box_min, box_max = scene_box(dataset)
-    return VoxelField(cfg.field, box_min, box_max, seed=cfg.fit.seed, step_ratio=cfg.fit.step_ratio,
-                      weight_threshold=cfg.fit.weight_threshold, distortion_weight=cfg.fit.distortion_weight)
+    if cfg.model == "nerf":
+        try:
+            return MlpField(cfg.nerf, box_min, box_max, seed=cfg.fit.seed)
+        except ValueError as exc:
+            raise InputError(f"bad NeRF settings: {exc}") from None
+    near = 0.5 * float(np.min(dataset.bounds[:, 0])) if dataset.bounds is not None else 0.0
+    return VoxelField(replace(cfg.field, outer_res=outer_resolution(cfg, dataset)), box_min, box_max, seed=cfg.fit.seed, step_ratio=cfg.fit.step_ratio,
+                      weight_threshold=cfg.fit.weight_threshold, distortion_weight=cfg.fit.distortion_weight,
+                      outer_near=near)
 
 
 # ---------------------------------------------------------------- checkpoints
@@ -166,7 +217,7 @@ def checkpoint_path(run_dir: Path, epoch: int) -> Path:
     return Path(run_dir) / "ckpt" / f"epoch_{epoch:03d}.npz"
 
 
-def save_checkpoint(path: Path, field: VoxelField, opt: Adam, epoch: int, step: int, elapsed_s: float) -> None:
+def save_checkpoint(path: Path, field: Field, opt: Adam, epoch: int, step: int, elapsed_s: float) -> None:
     """Write field + optimizer state as plain arrays, atomically (temp file, then rename)."""
     arrays = {f"field.{k}": v for k, v in field.state(opt).items()}
     for key, (value, _, _, (t, m, v, _)) in opt.state.items():
@@ -195,7 +246,7 @@ def load_checkpoint(path: Path) -> dict[str, np.ndarray]:
                          "from an earlier epoch") from None
 
 
-def restore(field: VoxelField, state: dict, cfg: RunConfig, background, path: Path | str = "checkpoint") -> Adam:
+def restore(field: Field, state: dict, cfg: RunConfig, background, path: Path | str = "checkpoint") -> Adam:
     """Field parameters and an optimizer with its moments, from checkpoint arrays (read from ``path``)."""
     try:
         params = field.params_from_state({k[6:]: v for k, v in state.items() if k.startswith("field.")})
@@ -234,7 +285,8 @@ def load_run(run_dir: Path) -> tuple[RunConfig, Dataset]:
     from radiance.dataset import load_dataset
 
     cfg = RunConfig.load(Path(run_dir) / "config.json")
-    return cfg, load_dataset(cfg.data, downscale=cfg.downscale, holdout_every=cfg.holdout_every)
+    return cfg, load_dataset(cfg.data, downscale=cfg.downscale, holdout_every=cfg.holdout_every,
+                             center=cfg.frame.center, radius=cfg.frame.radius, up=cfg.frame.up)
 
 
 def restore_run(run_dir: Path, cfg: RunConfig, dataset: Dataset, epoch: int):
@@ -250,7 +302,7 @@ def restore_run(run_dir: Path, cfg: RunConfig, dataset: Dataset, epoch: int):
 
 # ---------------------------------------------------------------- evaluation and records
 
-def evaluate_views(field: VoxelField, dataset: Dataset, background, chunk: int) -> tuple[float, float]:
+def evaluate_views(field: Field, dataset: Dataset, background, chunk: int) -> tuple[float, float]:
     """Mean PSNR (dB) and SSIM over the held-out views."""
     scores = []
     for i in dataset.test:
@@ -285,11 +337,14 @@ def train_step(field, opt, rays: TrainRays, perm, start: int, n: int, step: int,
     field.load(opt)
     out = field.render(dr.gather(mi.Array3f, rays.origins, ids), dr.gather(mi.Array3f, rays.dirs, ids), jitter,
                        background_color(opt, background))
-    mse = dr.mean(dr.squared_norm(out.rgb - dr.gather(mi.Array3f, rays.rgb, ids))) / 3.0
+    target = dr.gather(mi.Array3f, rays.rgb, ids)
+    mse = dr.mean(dr.squared_norm(out.rgb - target)) / 3.0
     loss = mse
+    if cfg.model == "nerf":  # the paper's loss: coarse and fine colour errors, summed
+        loss = loss + dr.mean(dr.squared_norm(out.coarse_rgb - target)) / 3.0
     if cfg.fit.distortion_weight > 0 and out.distortion is not None:
         loss = loss + cfg.fit.distortion_weight * out.distortion
-    if cfg.fit.tv_weight > 0:
+    if cfg.fit.tv_weight > 0 and cfg.model == "grid":
         loss = loss + cfg.fit.tv_weight * field.tv_loss(opt)
     mse = dr.detach(mse)
     dr.schedule(mse)  # evaluated with the optimizer's update: reading it back launches no extra kernel
@@ -298,17 +353,46 @@ def train_step(field, opt, rays: TrainRays, perm, start: int, n: int, step: int,
     return mse, out
 
 
+@dataclass
+class EpochTally:
+    """Running sums of the epoch in progress (rays, samples, loss) and its training seconds so far."""
+
+    rays: int = 0
+    samples: int = 0
+    colors: int = 0
+    loss: float = 0.0
+    seconds: float = 0.0
+
+    def add(self, n: int, loss: float, out: RayOutput) -> None:
+        self.rays, self.loss = self.rays + n, self.loss + loss * n
+        self.samples, self.colors = self.samples + out.n_density, self.colors + out.n_color
+
+
+def measure(field: Field, opt: Adam, dataset: Dataset, cfg: RunConfig, background, epoch: int, elapsed: float,
+            tally: EpochTally, n_rays: int) -> Metrics:
+    """Held-out metrics of the current parameters, with the epoch's training rates (epoch is 1-based)."""
+    field.load(opt)
+    value_psnr, value_ssim = evaluate_views(field, dataset, background_color(opt, background), cfg.render.chunk_rays)
+    seconds = max(tally.seconds, 1e-9)
+    return Metrics(epoch, value_psnr, value_ssim, tally.loss / tally.rays, elapsed, tally.rays / seconds,
+                   tally.samples / seconds, field.res if cfg.model == "grid" else 0, tally.colors / tally.rays,
+                   epoch_fraction=tally.rays / n_rays)
+
+
 def fit(dataset: Dataset, cfg: RunConfig, run_dir: Path, resume: bool = False, progress: bool = True) -> FitResult:
-    """Fit a VoxelField to ``dataset`` for cfg.fit.epochs epochs, writing everything into run_dir."""
+    """Fit cfg.model to ``dataset`` for cfg.fit.epochs epochs (or cfg.fit.budget_minutes of training),
+    writing everything into run_dir. Training time (Metrics.elapsed_s) excludes evaluations."""
     run_dir = Path(run_dir)
     if len(dataset.train) == 0:
         raise InputError(f"{dataset.root}: no training views")
     field = make_field(cfg, dataset)
+    grid = cfg.model == "grid"
     background = resolve_background(cfg, dataset)
     rays = training_rays(dataset)
     steps_per_epoch = math.ceil(rays.count / cfg.fit.batch_rays)
     total_steps = steps_per_epoch * cfg.fit.epochs
-    schedule = resolution_schedule(cfg, steps_per_epoch)
+    schedule = resolution_schedule(cfg, steps_per_epoch) if grid else {}
+    budget_s = cfg.fit.budget_minutes * 60.0
     epoch, step, elapsed = 0, 0, 0.0
     if not resume and latest_epoch(run_dir):
         raise InputError(f"{run_dir} already holds a fit ({run_dir / 'ckpt'}); continue it with "
@@ -326,10 +410,12 @@ def fit(dataset: Dataset, cfg: RunConfig, run_dir: Path, resume: bool = False, p
     cfg.save(run_dir / "config.json")
     bar = tqdm(total=total_steps, initial=step, unit="step", disable=not progress, dynamic_ncols=True)
     last_psnr = records[-1].psnr if records else float("nan")
-    while epoch < cfg.fit.epochs:
+    stopped = budget_s > 0 and elapsed >= budget_s
+    while epoch < cfg.fit.epochs and not stopped:
         perm = mi.UInt32(np.random.default_rng([cfg.fit.seed, epoch]).permutation(rays.count).astype(np.uint32))
-        t_epoch, rays_done, samples_done, colors_done, loss_sum = time.perf_counter(), 0, 0, 0, 0.0
+        tally = EpochTally()
         for start in range(0, rays.count, cfg.fit.batch_rays):
+            t_step = time.perf_counter()
             if step in schedule and schedule[step] != field.res:
                 for key, value in field.upsampled(opt, schedule[step]).items():
                     opt[key] = value  # new shape: Adam's moments for it restart
@@ -337,30 +423,33 @@ def fit(dataset: Dataset, cfg: RunConfig, run_dir: Path, resume: bool = False, p
             set_learning_rates(opt, cfg, step / total_steps)
             loss, out = train_step(field, opt, rays, perm, start, n, step, background, cfg)
             step += 1
-            if step >= cfg.fit.occupancy_start * steps_per_epoch and step % cfg.fit.occupancy_every == 0:
+            if grid and step >= cfg.fit.occupancy_start * steps_per_epoch and step % cfg.fit.occupancy_every == 0:
                 field.update_occupancy(opt, cfg.fit.occupancy_threshold)
             loss_value = float(loss.numpy()[0])  # already evaluated with the step: a plain copy
-            loss_sum += loss_value * n
-            rays_done += n
-            samples_done += out.n_density
-            colors_done += out.n_color
-            rate = rays_done / max(time.perf_counter() - t_epoch, 1e-9)
+            tally.add(n, loss_value, out)
+            tally.seconds += time.perf_counter() - t_step
             bar.set_postfix_str(f"epoch {epoch + 1} loss {loss_value:.4f} psnr {last_psnr:.2f} "
-                                f"{rate / 1e3:.1f}k rays/s", refresh=False)
+                                f"{tally.rays / tally.seconds / 1e3:.2f}k rays/s", refresh=False)
             bar.update(1)
+            if budget_s > 0 and elapsed + tally.seconds >= budget_s:
+                stopped = True  # a clean stop: the partial epoch is evaluated and checkpointed below
+                break
+            if cfg.fit.eval_every and step % cfg.fit.eval_every == 0 and start + n < rays.count:
+                records.append(measure(field, opt, dataset, cfg, background, epoch + 1, elapsed + tally.seconds,
+                                       tally, rays.count))
+                last_psnr = records[-1].psnr
+                write_metrics(run_dir, records)
         epoch += 1
-        epoch_s = time.perf_counter() - t_epoch
-        elapsed += epoch_s
-        field.load(opt)
-        value_psnr, value_ssim = evaluate_views(field, dataset, background_color(opt, background),
-                                                cfg.render.chunk_rays)
-        last_psnr = value_psnr
-        records.append(Metrics(epoch, value_psnr, value_ssim, loss_sum / rays_done, elapsed,
-                               rays_done / epoch_s, samples_done / epoch_s, field.res, colors_done / rays_done))
+        elapsed += tally.seconds
+        records.append(measure(field, opt, dataset, cfg, background, epoch, elapsed, tally, rays.count))
+        last_psnr = records[-1].psnr
         # Metrics first: a kill between the two writes redoes this epoch, never loses its record.
         write_metrics(run_dir, records)
         save_checkpoint(checkpoint_path(run_dir, epoch), field, opt, epoch, step, elapsed)
-        bar.write(f"epoch {epoch:3d}  psnr {value_psnr:6.2f} dB  ssim {value_ssim:.4f}  loss {loss_sum / rays_done:.5f}"
-                  f"  train {elapsed:7.1f} s  {rays_done / epoch_s / 1e3:.1f}k rays/s  grid {field.res}")
+        r = records[-1]
+        where = f"grid {field.res}" if grid else "nerf"
+        bar.write(f"epoch {epoch:3d}  psnr {r.psnr:6.2f} dB  ssim {r.ssim:.4f}  loss {r.loss:.5f}"
+                  f"  train {elapsed:7.1f} s  {r.rays_per_s / 1e3:.2f}k rays/s  {where}"
+                  + (f"  (budget reached at {r.epoch_fraction:.0%} of the epoch)" if stopped else ""))
     bar.close()
     return FitResult(run_dir, tuple(records))

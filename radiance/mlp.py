@@ -32,12 +32,13 @@ class MLP:
         # (weight offset, rows, cols, row stride, bias offset) of each Linear, into the flat buffer
         self.shapes = [(m.weights.offset, *m.weights.shape, m.weights.stride, m.bias.offset)
                        for m in self.net.layers if isinstance(m, nn.Linear)]
+        self.workspace = _Workspace()
 
     def __call__(self, params: mi.Float, inputs: list[mi.Float]) -> list[mi.Float]:
         """Outputs (out_dim Floats of width N) for ``inputs`` (in_dim Floats of width N)."""
         if self.blas:
             needs_grad = [dr.grad_enabled(v) for v in inputs]
-            return dr.custom(_BlasMLP, params, list(inputs), self.shapes, needs_grad)
+            return dr.custom(_BlasMLP, params, list(inputs), self.shapes, needs_grad, self.workspace)
         h = nn.CoopVec(*inputs)
         linears = [m for m in self.net.layers if isinstance(m, nn.Linear)]
         for i, m in enumerate(linears):
@@ -54,11 +55,12 @@ def _matrices(buf: np.ndarray, shapes):
 
 
 class _Workspace:
-    """Reused float32 scratch matrices: fresh 50 MB numpy arrays every step cost more in page faults
-    than the matrix products themselves."""
+    """Reused float32 scratch matrices of one MLP: fresh 50 MB numpy arrays every step cost more in page
+    faults than the matrix products themselves. ``owner`` is the op whose inputs it holds."""
 
     def __init__(self):
         self.flat = {}
+        self.owner = None
 
     def get(self, name: str, rows: int, cols: int) -> np.ndarray:
         need = rows * cols
@@ -67,8 +69,19 @@ class _Workspace:
         return self.flat[name][:need].reshape(rows, cols)
 
 
-_WORKSPACE = _Workspace()
 CHUNK = 4096  # samples per block: one block's activations stay in the L2 cache
+
+
+def _aligned(rows: int, cols: int) -> np.ndarray:
+    """A fresh (rows, cols) float32 matrix whose rows start on 64-byte boundaries.
+
+    Dr.Jit takes numpy rows without copying and compiles its loads for the pointer's alignment, so rows
+    at varying alignments would compile a new variant of the kernels that read them, at random steps.
+    Fresh, because Dr.Jit may still read the memory after this call returns."""
+    stride = -(-cols // 16) * 16
+    raw = np.empty(rows * stride + 16, dtype=np.float32)
+    start = (-raw.ctypes.data % 64) // 4
+    return raw[start:start + rows * stride].reshape(rows, stride)[:, :cols]
 
 
 def _read(values: list[mi.Float], out: np.ndarray) -> np.ndarray:
@@ -95,25 +108,30 @@ class _BlasMLP(dr.CustomOp):
     """The MLP's passes as numpy matrix products on (features, N) matrices, block by block; the
     backward pass recomputes each block's activations (cheaper than storing them)."""
 
-    def eval(self, params, inputs, shapes, needs_grad):
-        self.shapes, self.needs_grad = shapes, needs_grad
+    def eval(self, params, inputs, shapes, needs_grad, workspace):
+        self.shapes, self.needs_grad, self.ws = shapes, needs_grad, workspace
+        workspace.owner = self
         self.width = n = max(dr.width(v) for v in inputs)
         self.buf = np.array(params)  # a copy: the buffer may change before backward runs
-        self.x = _read(inputs, _WORKSPACE.get("x", len(inputs), n))
+        self.x = _read(inputs, workspace.get("x", len(inputs), n))
         layers = _matrices(self.buf, shapes)
-        out = _WORKSPACE.get("out", shapes[-1][1], n)
+        out = _aligned(shapes[-1][1], n)
         for j in range(0, n, CHUNK):
             out[:, j:j + CHUNK] = _forward(layers, self.x[:, j:j + CHUNK])[-1]
         return [mi.Float(row) for row in out]
 
     def backward(self):
+        if self.ws.owner is not self:
+            raise RuntimeError("BLAS MLP: the network ran again before this call's backward pass; "
+                               "backpropagate one call at a time, or use one MLP per call")
         n = self.width
-        g_out = _read(self.grad_out(), _WORKSPACE.get("g", self.shapes[-1][1], n))
+        g_out = _read(self.grad_out(), self.ws.get("g", self.shapes[-1][1], n))
         layers = _matrices(self.buf, self.shapes)
-        grad = np.zeros_like(self.buf)
+        grad = _aligned(1, self.buf.size)[0]
+        grad[:] = 0.0
         grad_layers = _matrices(grad, self.shapes)
         rows = [k for k, needed in enumerate(self.needs_grad) if needed]
-        gx = _WORKSPACE.get("gx", len(rows), n)
+        gx = _aligned(len(rows), n)
         w_rows = layers[0][0][:, rows].T.copy()
         for j in range(0, n, CHUNK):
             acts = _forward(layers, self.x[:, j:j + CHUNK])

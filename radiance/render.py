@@ -37,10 +37,12 @@ class RayOutput:
 
 @dataclass
 class Samples:
-    """Flat front-to-back samples of a batch: ray index (UInt32), distance t (Float, world units)."""
+    """Flat front-to-back samples of a batch: ray index (UInt32), distance t (Float, world units);
+    outer (Bool) marks samples outside the box, in the background region (unbounded marching only)."""
 
     ray: mi.UInt32
     t: mi.Float
+    outer: mi.Bool | None = None
 
 
 def ray_box(origins: mi.Array3f, dirs: mi.Array3f, box_min, box_max) -> tuple[mi.Float, mi.Float]:
@@ -81,6 +83,50 @@ def march(origins, dirs, box_min, box_max, step: float, max_samples: int, jitter
     ray = sel // max_samples
     t = dr.gather(mi.Float, t_in, ray) + (mi.Float(sel - ray * max_samples) + dr.gather(mi.Float, jitter, ray)) * step
     return Samples(ray=ray, t=t)
+
+
+def march_unbounded(origins, dirs, box_min, box_max, step: float, max_inner: int, n_outer: int,
+                    t_near: float, jitter: mi.Float, occupied, occupied_outer) -> Samples:
+    """Samples inside the box every ``step`` (as ``march``) and ``n_outer`` outside it, evenly spaced in
+    disparity (1/t) from ``t_near`` to infinity, merged front to back per ray.
+
+    Each ray has n_outer + max_inner slots: the outer samples before the box entry, then the box's, then
+    the outer samples after its exit (outer samples that fall inside the box are skipped), so the kept
+    samples are in order without sorting. Outer samples are kept where ``occupied_outer(p)``.
+    """
+    n_rays = dr.width(origins)
+    t_in, t_out = ray_box(origins, dirs, box_min, box_max)
+    hit = t_in < t_out
+    du = (1.0 / t_near) / n_outer
+    # outer index k sits at disparity (1/t_near) - (k + jitter) du: before the box for k < first_in,
+    # after it for k >= first_out
+    first_in = dr.select(hit, dr.clip(dr.ceil((1.0 / t_near - dr.rcp(t_in)) / du - jitter), 0, n_outer), n_outer)
+    first_out = dr.select(hit, dr.clip(dr.floor((1.0 / t_near - dr.rcp(t_out)) / du - jitter) + 1, 0, n_outer),
+                          n_outer)
+    first_in, first_out = mi.UInt32(first_in), mi.UInt32(dr.maximum(first_out, first_in))
+    dr.eval(t_in, t_out, first_in, first_out)
+    slots = n_outer + max_inner
+
+    def place(idx):
+        ray = idx // slots
+        s = idx - ray * slots
+        a, b = dr.gather(mi.UInt32, first_in, ray), dr.gather(mi.UInt32, first_out, ray)
+        j = dr.gather(mi.Float, jitter, ray)
+        inner = (s >= a) & (s < a + max_inner)
+        k = dr.select(s < a, s, s - max_inner - a + b)
+        t_inner = dr.gather(mi.Float, t_in, ray) + (mi.Float(s - a) + j) * step
+        t_outer = dr.rcp(1.0 / t_near - (mi.Float(k) + j) * du)
+        valid = dr.select(inner, t_inner < dr.gather(mi.Float, t_out, ray), (s < a) | (k < n_outer))
+        return ray, dr.select(inner, t_inner, t_outer), ~inner, valid
+
+    ray, t, outer, valid = place(dr.arange(mi.UInt32, n_rays * slots))
+    p = dr.gather(mi.Array3f, origins, ray) + t * dr.gather(mi.Array3f, dirs, ray)
+    keep = valid & dr.select(outer, occupied_outer(p), occupied(p))
+    sel = dr.compress(keep)
+    if dr.width(sel) == 0:
+        return Samples(ray=mi.UInt32(), t=mi.Float(), outer=mi.Bool())
+    ray, t, outer, _ = place(sel)
+    return Samples(ray=ray, t=t, outer=outer)
 
 
 def ray_starts(ray: mi.UInt32, n_rays: int) -> mi.UInt32:

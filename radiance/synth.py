@@ -9,7 +9,8 @@ Output folder layout (dataset.py reads exactly this):
   near/far the 0.1 / 99.9 percentiles of each view's depth, as LLFF's imgs2poses does;
 - ``transforms.json`` (all views, same order), ``transforms_train.json``, ``transforms_test.json``;
 - ``manifest.json``: scene, description, rig, seed, width, height, spp, integrator (Mitsuba dict), sampler,
-  bbox [[minx, miny, minz], [maxx, maxy, maxz]] (world), background [r, g, b] (sRGB in [0, 1]), train and
+  bbox [[minx, miny, minz], [maxx, maxy, maxz]] (world: the object region; a room lies outside it),
+  background [r, g, b] (sRGB in [0, 1]; null when a room fills the background), train and
   test (PNG file names, e.g. "train_000.png"), radiance_version. An existing OUT is replaced only when it
   is empty or holds an earlier synth dataset (a manifest.json).
 
@@ -199,7 +200,8 @@ def write_metadata(root: Path, spec, views: dict[str, Camera], bounds: dict[str,
     write_json(root / "manifest.json", {
         "scene": spec.name, "description": spec.description, **settings,
         "integrator": spec.integrator, "sampler": SAMPLER,
-        "bbox": [list(spec.bbox[0]), list(spec.bbox[1])], "background": list(spec.background),
+        "bbox": [list(spec.bbox[0]), list(spec.bbox[1])],
+        "background": None if spec.background is None else list(spec.background),
         "train": [f"{n}.png" for n in split["train"]], "test": [f"{n}.png" for n in split["test"]],
         "radiance_version": __version__})
 

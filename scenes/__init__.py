@@ -4,7 +4,7 @@
 background colour and default render settings. World frame: z up, object near the origin, unit size.
 """
 
-from scenes import glossy, table, thin
+from scenes import glossy, room, table, thin
 from scenes.common import SceneSpec
 
-SCENES: dict[str, SceneSpec] = {spec.name: spec for spec in (table.SPEC, glossy.SPEC, thin.SPEC)}
+SCENES: dict[str, SceneSpec] = {spec.name: spec for spec in (table.SPEC, glossy.SPEC, thin.SPEC, room.SPEC)}

@@ -21,24 +21,27 @@ class SceneSpec:
     name, description: registry key and the one line ``radiance synth --list`` prints.
     build: () -> Mitsuba scene dict (shapes and emitters, no sensor or integrator); call it only after
         the Mitsuba variant is set.
-    bbox: ((minx, miny, minz), (maxx, maxy, maxz)) world AABB holding all geometry.
-    background: sRGB colour in [0, 1] of pixels whose rays miss (the environment's radiance, encoded).
+    bbox: ((minx, miny, minz), (maxx, maxy, maxz)) world AABB holding all geometry but the surroundings.
+    background: sRGB colour in [0, 1] of pixels whose rays miss (the environment's radiance, encoded), or
+        None when surroundings (a room) fill the background: no one colour lies behind the box.
     spp, integrator: default samples per pixel and the Mitsuba integrator dict.
     camera_distance: world units from ``target`` to the orbit / hemisphere cameras.
     fov_x_deg: horizontal (= vertical, square images) field of view, degrees.
     target: (x, y, z) world point the cameras look at.
+    surroundings: keys of build()'s dict that lie outside bbox on purpose (a room's floor and walls).
     """
 
     name: str
     description: str
     build: Callable[[], dict]
     bbox: tuple[tuple[float, float, float], tuple[float, float, float]]
-    background: tuple[float, float, float]
+    background: tuple[float, float, float] | None
     spp: int
     integrator: dict
     camera_distance: float = 4.0
     fov_x_deg: float = 40.0
     target: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    surroundings: tuple[str, ...] = ()
 
 
 # ---------------------------------------------------------------- colour and textures

@@ -151,8 +151,8 @@ def test_hemisphere_rig_changes_with_seed():
 
 def test_scenes_fit_their_bounding_boxes():
     assert len(SCENES) >= 3
-    for spec in SCENES.values():
-        bbox = mi.load_dict(spec.build()).bbox()
+    for spec in SCENES.values():  # a room's walls (its surroundings) lie outside the box on purpose
+        bbox = mi.load_dict({k: v for k, v in spec.build().items() if k not in spec.surroundings}).bbox()
         lo, hi = np.asarray(spec.bbox)
         assert np.all(np.array(bbox.min) >= lo - 1e-4) and np.all(np.array(bbox.max) <= hi + 1e-4), spec.name
         assert np.all(hi - lo <= 2.0 + 1e-6) and spec.spp >= 4 and spec.spp == 4 ** round(math.log(spec.spp, 4))
@@ -160,7 +160,7 @@ def test_scenes_fit_their_bounding_boxes():
 
 def test_scenes_background_is_the_recorded_colour():
     # A camera above the scene looking up sees only the environment: the recorded sRGB background.
-    for spec in SCENES.values():
+    for spec in (s for s in SCENES.values() if s.background is not None):  # not a room: no one colour
         cam = Camera(camera.look_at([0, 0, 3], [0, 0, 10], up=[0, 1, 0]), 8.0, 8.0, 4.0, 4.0, 8, 8)
         scene = synth.load_scene(spec, cam, 4)
         img = synth.render_view(scene, mi.traverse(scene), cam, seed=0)

@@ -120,7 +120,9 @@ def test_llff_loads_rows_in_name_order_and_holds_out_every_8th(tmp_path):
     np.testing.assert_array_equal(ds.images[3], pixels(3) / np.float32(255))
     assert ds.test.tolist() == [0, 8] and ds.train.tolist() == [1, 2, 3, 4, 5, 6, 7, 9]
     np.testing.assert_allclose(ds.bounds[4], [1.4, 10.0])
-    assert ds.bbox is None
+    # The box is the scene frame's cube (radiance.frame): centred where the orbit's axes meet, the origin.
+    assert not ds.frame.forward_facing and np.allclose(ds.frame.center, 0, atol=1e-9)
+    np.testing.assert_allclose(ds.bbox, [ds.frame.center - ds.frame.radius, ds.frame.center + ds.frame.radius])
 
 
 def test_downscale_box_averages_and_keeps_projections(tmp_path):

@@ -1,0 +1,95 @@
+"""`radiance run PHOTOS --out SCENE` on 8 small beer photos and one that matches nothing: every stage,
+skipping, re-running, resuming, and the report of it all in a real browser."""
+
+from __future__ import annotations
+
+import json
+import os
+import re
+
+import pytest
+
+from chromium import Chromium, find_chromium
+from radiance.cli import main
+from test_poses import BEER, noise_photo, small_beer
+
+pytestmark = pytest.mark.skipif(not BEER.is_dir(), reason="beer photos not available")
+
+# 360x640 photos pose in seconds; --res 40 trains on 22x40 images (downscale 16): 3 steps an epoch.
+ARGS = ["--matcher", "sequential", "--preset", "tiny", "--epochs", "2", "--res", "40", "--batch-rays", "2048",
+        "--frames", "4", "--no-progress"]
+ALL = ("poses", "fit", "render", "report")
+
+
+def stages(err: str) -> dict[str, str]:
+    """{stage: 'up to date' | 'running' | 'resuming'} from radiance run's stage lines."""
+    return dict(re.findall(r"^\[\d/4\] (\w+): (up to date|running|resuming)", err, re.M))
+
+
+def mtimes(scene):
+    files = ["poses_bounds.npy", "run_grid/metrics.json", "run_grid/render/test/index.json", "report.html"]
+    return {f: (scene / f).stat().st_mtime_ns for f in files}
+
+
+def test_run_skips_what_is_up_to_date_and_reruns_what_follows_a_change(tmp_path, capsys):
+    photos, scene = tmp_path / "photos", tmp_path / "scene"
+    names = small_beer(photos, range(0, 16, 2))
+    noise_photo(photos / "zz_noise.jpg", 1)  # never registers: the report must name it
+    run = ["run", str(photos), "--out", str(scene), *ARGS]
+
+    assert main(run) == 0
+    out, err = capsys.readouterr()
+    assert stages(err) == dict.fromkeys(ALL, "running")
+    assert out.strip().splitlines()[-1] == f"report: {scene / 'report.html'}"
+    page = (scene / "report.html").read_text()
+    assert "9 photos read; 8 registered by COLMAP (sequential matching)." in page
+    assert "<td>zz_noise.jpg</td><td>not placed</td>" in page
+    assert "mean reprojection error" in page and "(sparse/0/points3D.bin)" in page
+    records = json.loads((scene / "run_grid" / "metrics.json").read_text())
+    assert f"{records[-1]['psnr']:.2f} dB after 2 epochs" in page
+    assert json.loads((scene / "run_grid" / "config.json").read_text())["downscale"] == 16
+    first = mtimes(scene)
+
+    assert main(run) == 0  # nothing changed: every stage skipped, nothing rewritten
+    assert stages(capsys.readouterr().err) == dict.fromkeys(ALL, "up to date")
+    assert mtimes(scene) == first
+
+    os.utime(scene / "poses_bounds.npy")  # an input of fit: fit, render and report run again
+    assert main(run) == 0
+    assert stages(capsys.readouterr().err) == {"poses": "up to date", "fit": "running", "render": "running",
+                                               "report": "running"}
+
+    os.utime(photos / names[3])  # an input of poses: everything runs again
+    assert main(run) == 0
+    assert stages(capsys.readouterr().err) == dict.fromkeys(ALL, "running")
+
+    assert main([*run, "--epochs", "3"]) == 0  # a longer fit continues from the last checkpoint
+    assert stages(capsys.readouterr().err) == {"poses": "up to date", "fit": "resuming", "render": "running",
+                                               "report": "running"}
+    assert [r["epoch"] for r in json.loads((scene / "run_grid" / "metrics.json").read_text())] == [1, 2, 3]
+    assert "dB after 3 epochs" in (scene / "report.html").read_text()
+
+    chromium = find_chromium()
+    if chromium is None:
+        return  # test_report's browser test reports the skip
+    with Chromium(chromium) as browser:
+        page = browser.load((scene / "report.html").resolve().as_uri())
+        images, problems = page.images(), page.problems()
+        page.screenshot(tmp_path / "run_report_first_screen.png")
+        page.screenshot(tmp_path / "run_report_full_page.png", full_page=True)
+    print(f"\nscreenshots: {tmp_path / 'run_report_first_screen.png'}, {tmp_path / 'run_report_full_page.png'}")
+    assert images and all(i["complete"] and i["width"] > 0 for i in images), images
+    assert not problems, problems
+
+
+def test_run_bad_input_is_one_line_and_writes_nothing(tmp_path, capsys):
+    photos = tmp_path / "photos"
+    small_beer(photos, range(5), size=(90, 160))
+    (tmp_path / "file").write_text("x")
+    cases = [(tmp_path / "nope", tmp_path / "s1", "not a folder"),
+             (photos, tmp_path / "file" / "s2", "cannot write")]
+    for src, scene, message in cases:
+        assert main(["run", str(src), "--out", str(scene), *ARGS]) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and err[0].startswith("radiance run: error:") and message in err[0], err
+        assert not scene.exists()

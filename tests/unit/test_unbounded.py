@@ -1,0 +1,50 @@
+"""Background region: merged box + disparity marching, and the contraction of space outside the box."""
+
+import drjit as dr
+import mitsuba as mi
+import numpy as np
+
+from radiance.config import FieldConfig
+from radiance.field import VoxelField
+from radiance.render import march_unbounded
+
+
+def everywhere(p):
+    return dr.full(mi.Bool, True, dr.width(p))
+
+
+def test_unbounded_march_is_front_to_back_and_splits_inside_from_outside():
+    rng = np.random.default_rng(0)
+    n, n_outer, t_near = 300, 16, 0.2
+    o = rng.normal(size=(n, 3)) * 3
+    d = rng.normal(size=(n, 3))
+    d /= np.linalg.norm(d, axis=1, keepdims=True)
+    s = march_unbounded(mi.Array3f(o.T.astype(np.float32)), mi.Array3f(d.T.astype(np.float32)), [-1, -1, -1],
+                        [1, 1, 1], 0.1, 40, n_outer, t_near, mi.Float(rng.random(n).astype(np.float32)),
+                        everywhere, everywhere)
+    ray, t, outer = np.asarray(s.ray), np.asarray(s.t), np.asarray(s.outer)
+    assert np.all(np.diff(ray) >= 0)
+    crossing = 0
+    for r in range(n):
+        tt, oo = t[ray == r], outer[ray == r]
+        assert np.all(np.diff(tt) > 0) and np.all(tt[oo] >= t_near * 0.999)  # sorted; background from t_near
+        p = o[r] + tt[:, None] * d[r]
+        assert np.all(np.abs(p[~oo]) <= 1 + 1e-4)  # box samples lie in the box ...
+        assert not np.any(np.all(np.abs(p[oo]) < 1 - 1e-3, axis=1))  # ... outer ones outside it
+        disparity = 1.0 / tt[oo]
+        assert np.all(disparity > 0) and np.all(disparity < 1.0 / t_near + 1e-4)
+        if oo.all():
+            assert len(oo) == n_outer  # a ray that misses the box keeps every outer sample
+        crossing += (~oo).any() and oo[-1]
+    assert crossing > 10  # rays through the box continue into the background behind it
+
+
+def test_contraction_keeps_the_box_and_squeezes_infinity_into_the_shell():
+    field = VoxelField(FieldConfig(grid_res=8, grid_res_start=8, features=2, hidden=8, outer_res=8), [0, 0, 0], [2, 4, 2])
+    pts = np.array([[1, 2, 1], [2, 4, 2], [0, 0, 0], [1, 2 + 2 * 3.0, 1], [1e6, 2, 1], [-1e6, -1e6, 1]], dtype=np.float32)
+    u = np.asarray(field.outer_unit(mi.Point3f(pts.T))).T
+    np.testing.assert_allclose(u[0], [0.5, 0.5, 0.5], atol=1e-6)  # the box centre
+    np.testing.assert_allclose(u[1], [0.75, 0.75, 0.75], atol=1e-6)  # a box corner: the inner cube's corner
+    np.testing.assert_allclose(u[2], [0.25, 0.25, 0.25], atol=1e-6)
+    np.testing.assert_allclose(u[3], [0.5, (2 - 1 / 3) / 4 + 0.5, 0.5], atol=1e-6)  # 3 half-extents up
+    assert u[4][0] > 0.999 and u[5][0] < 0.001 and abs(u[5][1] - 0.25) < 1e-3  # far away: at the shell's edge
