@@ -10,7 +10,8 @@ arrays and Cameras out; world units throughout. The rules, and why:
   that distance, aimed at the centre, sees whole, i.e. the region every photo constrains. r_points is the
   95th percentile of the sparse points' distances to the centre (robust to SfM's stray points): it only
   shrinks the region when the reconstructed points are compact (an object on a plain backdrop); when the
-  photos show a room its walls put the percentile far out and r_view decides.
+  photos show a room its walls put the percentile far out and r_view decides. Without sparse points
+  (a transforms.json dataset) the radius is max(r_view, half the median camera distance).
 - up: the normalised mean of the cameras' up vectors (-y in OpenCV axes). A camera pitched down at the
   object tilts its up vector inwards; walking all around, those tilts cancel.
 - forward-facing (LLFF-like): every optical axis within FORWARD_MAX_ANGLE_DEG of their mean, and either
@@ -143,7 +144,10 @@ def object_radius(cameras, center, points: np.ndarray | None = None) -> float:
     """
     r_view = view_radius(cameras, center)
     if points is None or len(points) == 0:
-        return r_view
+        # nothing but the photos bounds the object, and it may fill them corner to corner (NeRF-synthetic
+        # objects do): the larger of r_view and half the median camera distance
+        dist = float(np.median(np.linalg.norm(_centers_axes(cameras)[0] - np.asarray(center), axis=1)))
+        return max(r_view, 0.5 * dist)
     r_points = float(np.percentile(np.linalg.norm(np.asarray(points) - np.asarray(center), axis=1),
                                    POINT_PERCENTILE))
     return float(np.clip(r_points, RADIUS_MIN_FRACTION * r_view, r_view))

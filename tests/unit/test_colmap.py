@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from radiance import colmap, colmap_model
+from radiance import colmap, colmap_model, photos
 from radiance.camera import look_at
 from radiance.errors import InputError
 
@@ -169,26 +169,26 @@ def _jpeg(path, size=(40, 30), exif_orientation=None):
 
 def test_list_photo_files_checks_before_work(tmp_path):
     with pytest.raises(InputError, match="empty"):
-        colmap.list_photo_files(tmp_path)
+        photos.list_photo_files(tmp_path)
     with pytest.raises(InputError, match="not a folder"):
-        colmap.list_photo_files(tmp_path / "missing")
+        photos.list_photo_files(tmp_path / "missing")
     for k in range(3):
         _jpeg(tmp_path / f"{k}.jpg")
     (tmp_path / "notes.txt").write_text("hi")
     with pytest.raises(InputError, match="only 3 photos"):
-        colmap.list_photo_files(tmp_path)
+        photos.list_photo_files(tmp_path)
     for k in range(3, 6):
         _jpeg(tmp_path / f"{k}.JPG")
-    files, ignored = colmap.list_photo_files(tmp_path)
+    files, ignored = photos.list_photo_files(tmp_path)
     assert [f.name for f in files] == ["0.jpg", "1.jpg", "2.jpg", "3.JPG", "4.JPG", "5.JPG"]
     assert ignored == ["notes.txt"]
 
 
 def test_check_writable(tmp_path):
-    colmap.check_writable(tmp_path / "new" / "scene")
+    photos.check_writable(tmp_path / "new" / "scene")
     (tmp_path / "file").write_text("x")
     with pytest.raises(InputError, match="cannot write"):
-        colmap.check_writable(tmp_path / "file" / "scene")
+        photos.check_writable(tmp_path / "file" / "scene")
 
 
 def test_open_photo_truncated_exif_and_sizes(tmp_path):
@@ -196,14 +196,14 @@ def test_open_photo_truncated_exif_and_sizes(tmp_path):
     data = good.read_bytes()
     (tmp_path / "cut.jpg").write_bytes(data[: len(data) // 2])
     with pytest.raises(OSError):
-        colmap.open_photo(tmp_path / "cut.jpg")
-    rotated = colmap.open_photo(_jpeg(tmp_path / "r.jpg", size=(30, 40), exif_orientation=6))
+        photos.open_photo(tmp_path / "cut.jpg")
+    rotated = photos.open_photo(_jpeg(tmp_path / "r.jpg", size=(30, 40), exif_orientation=6))
     assert rotated.size == (40, 30) and rotated.orientation == 6
-    plain = colmap.open_photo(good)
-    colmap.check_sizes([plain, rotated])
-    odd = colmap.open_photo(_jpeg(tmp_path / "odd.jpg", size=(50, 30)))
+    plain = photos.open_photo(good)
+    photos.check_sizes([plain, rotated])
+    odd = photos.open_photo(_jpeg(tmp_path / "odd.jpg", size=(50, 30)))
     with pytest.raises(InputError, match=r"odd.jpg \(50x30\) are not; remove those, or resize or crop them to 40x30"):
-        colmap.check_sizes([plain, rotated, plain, odd])
+        photos.check_sizes([plain, rotated, plain, odd])
 
 
 def test_working_copy_turns_exif_rotated_photo_upright_and_leaves_input(tmp_path):
@@ -215,7 +215,7 @@ def test_working_copy_turns_exif_rotated_photo_upright_and_leaves_input(tmp_path
     before = src.read_bytes()
     dst = tmp_path / "out" / "r.png"
     dst.parent.mkdir()
-    colmap.stage_working_copy(colmap.open_photo(src), dst)
+    photos.stage_working_copy(photos.open_photo(src), dst)
     up = np.asarray(Image.open(dst))
     np.testing.assert_array_equal(up, np.rot90(pixels, k=-1))  # clockwise turn
     assert src.read_bytes() == before

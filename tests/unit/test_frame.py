@@ -108,7 +108,10 @@ def test_few_points_never_shrink_the_region_below_a_quarter_of_the_view_radius()
     cams = handheld_loop()
     f = frame.scene_frame(cams, CENTER + np.zeros((5, 3)))
     assert f.radius == pytest.approx(frame.RADIUS_MIN_FRACTION * frame.view_radius(cams, f.center))
-    assert frame.scene_frame(cams).radius == pytest.approx(frame.view_radius(cams, f.center))  # no points
+    # no points: the photos alone bound the object, which may fill them (NeRF-synthetic)
+    dist = np.median([np.linalg.norm(c.center - f.center) for c in cams])
+    expected = max(frame.view_radius(cams, f.center), 0.5 * dist)
+    assert frame.scene_frame(cams).radius == pytest.approx(expected)
 
 
 def test_up_is_the_mean_camera_up_even_when_cameras_pitch_down():
