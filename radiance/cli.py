@@ -118,6 +118,11 @@ def _add_fit(sub):
     p.add_argument("--grid-res", type=positive, help="final voxels along the box's longest axis")
     p.add_argument("--background", choices=["auto", "white", "black", "learned"])
     p.add_argument("--tv", type=float, help="total-variation weight on the density grid (sparse captures)")
+    p.add_argument("--exposure", action="store_true", default=None,
+                   help="learn a colour scale and offset per photo (phones change exposure); held-out views "
+                        "are rendered and scored without one")
+    p.add_argument("--masks", metavar="DIR", help="per-photo object masks (white = object, <name>.png): fit the "
+                                                   "object alone over a white background")
     p.add_argument("--outer-res", type=int, metavar="N",
                    help="background grid (cells per axis) for what lies outside the box: floor, walls, room; "
                         "0 = none (default: 64 for photos, 0 for renders with a known background)")
@@ -135,7 +140,7 @@ def _add_fit(sub):
     p.add_argument("--up", metavar="X,Y,Z", help="world up direction instead of the cameras' mean up")
     nerf = p.add_argument_group("NeRF settings (--model nerf; defaults as in the paper)")
     for flag, kind, text in NERF_FLAGS:
-        nerf.add_argument(flag, type=kind, help=text)
+        nerf.add_argument(flag, type=kind, metavar="X" if kind is positive_float else "N", help=text)
 
 
 def positive_float(text: str) -> float:
@@ -182,7 +187,8 @@ def _fit_config(args):
              "background": (cfg.fit, "background"), "tv": (cfg.fit, "tv_weight"),
              "distortion": (cfg.fit, "distortion_weight"), "grid_res": (cfg.field, "grid_res"),
              "budget": (cfg.fit, "budget_minutes"), "eval_every": (cfg.fit, "eval_every"),
-             "outer_res": (cfg.field, "outer_res")}
+             "outer_res": (cfg.field, "outer_res"), "masks": (cfg, "masks"),
+             "exposure": (cfg.fit, "exposure")}
     flags.update({flag: (cfg.nerf, attr) for flag, attr in NERF_ATTRS.items()})
     only = {**{flag: "nerf" for flag in NERF_ATTRS}, "grid_res": "grid", "tv": "grid", "distortion": "grid",
             "outer_res": "grid"}
@@ -195,6 +201,8 @@ def _fit_config(args):
                 raise InputError(f"--{flag.replace('_', '-')} cannot change on --resume; start a new run instead")
             setattr(obj, attr, value)
     _frame_flags(args, cfg)
+    if args.masks is not None:
+        cfg.masks = str(Path(args.masks).resolve())
     return cfg
 
 
@@ -235,7 +243,7 @@ def _cmd_fit(args) -> int:
 
     check_writable(run_dir)
     dataset = load_dataset(cfg.data, downscale=cfg.downscale, holdout_every=cfg.holdout_every,
-                           center=cfg.frame.center, radius=cfg.frame.radius, up=cfg.frame.up)
+                           center=cfg.frame.center, radius=cfg.frame.radius, up=cfg.frame.up, masks=cfg.masks)
     print(f"scene frame: {frame_text(dataset.frame)}")
     result = fit(dataset, cfg, run_dir, resume=bool(args.resume), progress=not args.no_progress)
     last = result.metrics[-1] if result.metrics else None
@@ -339,6 +347,8 @@ def _add_run(sub):
                        ("--budget", positive_float), ("--eval-every", positive)):
         p.add_argument(flag, type=kind, help=f"fit: as radiance fit {flag}")
     p.add_argument("--background", choices=["auto", "white", "black", "learned"], help="fit: background")
+    p.add_argument("--masks", metavar="DIR", help="fit: per-photo object masks, as radiance fit --masks")
+    p.add_argument("--exposure", action="store_true", help="fit: a learned exposure per photo")
     for flag, meta in (("--center", "X,Y,Z"), ("--radius", "R"), ("--up", "X,Y,Z")):
         p.add_argument(flag, metavar=meta, help=f"fit: scene frame, as radiance fit {flag}")
     p.add_argument("--device", choices=["cpu", "cuda"], help="fit and render: device")
@@ -365,7 +375,8 @@ def _cmd_run(args) -> int:
                       poses_flags=_flags(args, ("matcher", "max_size"), ("per_image_camera",)),
                       fit_flags=_flags(args, ("preset", "downscale", "batch_rays", "grid_res", "outer_res",
                                               "holdout_every", "tv", "distortion", "seed", "background", "budget",
-                                              "eval_every", "device", "center", "radius", "up")),
+                                              "eval_every", "device", "center", "radius", "up", "masks"),
+                                        ("exposure",)),
                       render_flags=_flags(args, ("frames", "path", "device"), ("no_orbit",)),
                       progress=not args.no_progress)
     report = run_pipeline(opts, lambda argv: COMMANDS[argv[0]][1](build_parser().parse_args(argv)))

@@ -48,7 +48,9 @@ class FitConfig:
     occupancy_every: steps between occupancy-grid refreshes; occupancy_start: epochs before the first.
     distortion_weight: weight of mip-NeRF 360's distortion loss (concentrates each ray's weight).
     budget_minutes: stop training after this many minutes of training time (0: no limit); the stop
-        evaluates and checkpoints the partial epoch. eval_every: steps between extra held-out evaluations
+        evaluates and checkpoints the partial epoch. exposure: learn a colour scale and offset per training
+        photo (phones change exposure between shots); held-out views are rendered without one.
+        eval_every: steps between extra held-out evaluations
         inside an epoch (0: at epoch ends only), for finer quality-against-time curves.
     """
 
@@ -69,6 +71,7 @@ class FitConfig:
     seed: int = 0
     budget_minutes: float = 0.0
     eval_every: int = 0
+    exposure: bool = False
 
 
 @dataclass
@@ -124,6 +127,7 @@ class RunConfig:
     model: str = "grid"
     downscale: int = 1
     holdout_every: int | None = None
+    masks: str | None = None
     field: FieldConfig = dataclasses.field(default_factory=FieldConfig)
     fit: FitConfig = dataclasses.field(default_factory=FitConfig)
     render: RenderConfig = dataclasses.field(default_factory=RenderConfig)

@@ -35,6 +35,7 @@ import PIL.ImageOps
 
 from radiance.camera import Camera, from_llff_rows, from_transforms_frame, project
 from radiance.errors import InputError
+from radiance.masks import masks_for
 from radiance.frame import SceneFrame, resolve
 from radiance.frame import describe as frame_text  # (named so: describe() below is this module's own)
 
@@ -124,7 +125,7 @@ class _Frame:
 # ---------------------------------------------------------------- public API
 
 def load_dataset(path, downscale: int = 1, holdout_every: int | None = None,
-                 background=(1.0, 1.0, 1.0), center=None, radius=None, up=None) -> Dataset:
+                 background=(1.0, 1.0, 1.0), center=None, radius=None, up=None, masks=None) -> Dataset:
     """Read a dataset folder; its format (synth, LLFF, transforms.json, COLMAP) is detected from its files.
 
     downscale: whole number N; images are cropped to multiples of N and N x N box-averaged, cameras follow
@@ -132,6 +133,8 @@ def load_dataset(path, downscale: int = 1, holdout_every: int | None = None,
     holdout_every: K holds out index % K == 0 instead of the format's own split.
     background: (3,) sRGB in [0, 1] that RGBA images are composited over (white: NeRF-synthetic's).
     center (3,), radius, up (3,): override the scene frame found from the cameras (radiance.frame.resolve).
+    masks: folder of per-photo object masks (radiance.masks): photos are composited over ``background``,
+        which then counts as known.
     Raises InputError (one line naming the file and the fix) on any bad input.
     """
     root = Path(path)
@@ -143,9 +146,12 @@ def load_dataset(path, downscale: int = 1, holdout_every: int | None = None,
     if min(cam0.width, cam0.height) < plan.factor:
         raise InputError(f"downscale {factor} is larger than the {cam0.width}x{cam0.height} images in {root}")
     bg = _background(background)
-    images, composited = _read_images(plan.paths, bg, plan.factor)
+    masked = masks_for(masks, plan.names, bg, (cam0.width, cam0.height)) if masks is not None else None
+    images, composited = _read_images(plan.paths, bg, plan.factor, masked)
     cameras = tuple(c.scaled(plan.factor) for c in plan.cameras) if plan.factor > 1 else plan.cameras
     known_bg = bg.astype(np.float64) if composited else plan.background
+    if masks is not None:
+        known_bg = bg.astype(np.float64)
     return Dataset(root, plan.format, plan.names, cameras, images, train, test, bbox, plan.bounds, known_bg, frame)
 
 
@@ -559,13 +565,14 @@ def _box_mean(img: np.ndarray, factor: int) -> np.ndarray:
     return img[:h * factor, :w * factor].reshape(h, factor, w, factor, 3).mean(axis=(1, 3), dtype=np.float32)
 
 
-def _read_images(paths, background: np.ndarray, factor: int) -> tuple[np.ndarray, bool]:
+def _read_images(paths, background: np.ndarray, factor: int, masked=None) -> tuple[np.ndarray, bool]:
     """(N, H // factor, W // factor, 3) float32 images, decoded and box-averaged one at a time, and whether
-    any had alpha (and so was composited over ``background``)."""
+    any had alpha (and so was composited over ``background``). masked(i, image): the image after its mask
+    (radiance.masks), applied at full size."""
     out, composited = None, False
     for i, p in enumerate(paths):
         img, alpha = _decode(p, background)
-        img = _box_mean(img, factor)
+        img = _box_mean(img if masked is None else masked(i, img), factor)
         composited |= alpha
         if out is None:
             out = np.empty((len(paths),) + img.shape, dtype=np.float32)

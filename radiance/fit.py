@@ -36,6 +36,7 @@ from radiance.nerf import COARSE_KEY, FINE_KEY, MlpField
 from radiance.render import RayOutput, camera_rays, render_image, sigmoid, to_rays
 
 GRID_KEYS = ("density", "features", "outer_density", "outer_features")
+EXTRA_KEYS = ("background", "exposure")  # optimised beside the field, saved as plain arrays
 MODELS = ("grid", "nerf")
 
 
@@ -88,12 +89,14 @@ class FitResult:
 
 @dataclass
 class TrainRays:
-    """Every training pixel as a ray: origins, unit directions (Array3f, world) and target colours."""
+    """Every training pixel as a ray: origins, unit directions (Array3f, world), target colours and the
+    index of its photo within the training split (UInt32)."""
 
     origins: mi.Array3f
     dirs: mi.Array3f
     rgb: mi.Array3f
     count: int
+    image: mi.UInt32
 
 
 def training_rays(dataset: Dataset) -> TrainRays:
@@ -101,7 +104,8 @@ def training_rays(dataset: Dataset) -> TrainRays:
     os_, ds_ = zip(*(camera_rays(dataset.cameras[i]) for i in dataset.train))
     o, d = to_rays(np.concatenate(os_), np.concatenate(ds_))
     rgb = dataset.images[dataset.train].reshape(-1, 3)
-    return TrainRays(o, d, mi.Array3f(np.ascontiguousarray(rgb.T, dtype=np.float32)), len(rgb))
+    image = np.repeat(np.arange(len(dataset.train), dtype=np.uint32), len(rgb) // len(dataset.train))
+    return TrainRays(o, d, mi.Array3f(np.ascontiguousarray(rgb.T, dtype=np.float32)), len(rgb), mi.UInt32(image))
 
 
 def scene_box(dataset: Dataset) -> tuple[np.ndarray, np.ndarray]:
@@ -162,12 +166,16 @@ def resolution_schedule(cfg: RunConfig, steps_per_epoch: int) -> dict[int, int]:
     return out
 
 
-def make_optimizer(cfg: RunConfig, params: dict, background) -> Adam:
+def make_optimizer(cfg: RunConfig, params: dict, background, n_photos: int = 0) -> Adam:
+    """Adam over the field's parameters, plus the learned background colour and, with cfg.fit.exposure,
+    a log-scale and offset (3 + 3 floats) per training photo (n_photos)."""
     opt = Adam(lr=cfg.fit.lr_mlp)
     for key, value in params.items():
         opt[key] = value
     if background == "learned":
         opt["background"] = dr.zeros(mi.Float, 3)
+    if cfg.fit.exposure and n_photos:
+        opt["exposure"] = dr.zeros(mi.Float, 6 * n_photos)
     set_learning_rates(opt, cfg, 0.0)
     return opt
 
@@ -182,8 +190,9 @@ def set_learning_rates(opt: Adam, cfg: RunConfig, progress: float) -> None:
         base = cfg.fit.lr_mlp
         rates = {key: cfg.fit.lr_grid * scale for key in GRID_KEYS if key in opt}
         rates[MLP_KEY] = base * scale
-    if "background" in opt:
-        rates["background"] = base * 10 * scale
+    for key in EXTRA_KEYS:
+        if key in opt:
+            rates[key] = base * 10 * scale
     opt.set_learning_rate(rates)
 
 
@@ -224,8 +233,8 @@ def save_checkpoint(path: Path, field: Field, opt: Adam, epoch: int, step: int, 
         arrays[f"opt.{key}.m"] = np.asarray(m)
         arrays[f"opt.{key}.v"] = np.asarray(v)
         arrays[f"opt.{key}.t"] = np.asarray(t)
-        if key == "background":
-            arrays["background"] = np.asarray(value)
+        if key in EXTRA_KEYS:
+            arrays[key] = np.asarray(value)
     arrays.update(epoch=np.array(epoch), step=np.array(step), elapsed_s=np.array(elapsed_s))
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(f".{path.name}.tmp")
@@ -262,8 +271,9 @@ def restore(field: Field, state: dict, cfg: RunConfig, background, path: Path | 
         raise InputError(f"{path} does not match this run's config ({exc}); delete it to resume from an earlier "
                          "epoch") from None
     opt = make_optimizer(cfg, params, background)
-    if "background" in state:
-        opt["background"] = mi.Float(state["background"])
+    for key in EXTRA_KEYS:
+        if key in state:
+            opt[key] = mi.Float(state[key])
     for key in list(opt.state):
         if f"opt.{key}.m" in state:
             value, promoted, lr, (t, m, v, vmax) = opt.state[key]
@@ -286,7 +296,7 @@ def load_run(run_dir: Path) -> tuple[RunConfig, Dataset]:
 
     cfg = RunConfig.load(Path(run_dir) / "config.json")
     return cfg, load_dataset(cfg.data, downscale=cfg.downscale, holdout_every=cfg.holdout_every,
-                             center=cfg.frame.center, radius=cfg.frame.radius, up=cfg.frame.up)
+                             center=cfg.frame.center, radius=cfg.frame.radius, up=cfg.frame.up, masks=cfg.masks)
 
 
 def restore_run(run_dir: Path, cfg: RunConfig, dataset: Dataset, epoch: int):
@@ -330,6 +340,20 @@ def read_metrics(run_dir: Path) -> list[Metrics]:
 
 # ---------------------------------------------------------------- the loop
 
+def exposed(rgb: mi.Array3f, exposure: mi.Float, photo: mi.UInt32) -> mi.Array3f:
+    """rgb as photo ``photo`` recorded it: rgb * exp(s) + b with that photo's (s, b) from ``exposure``
+    (6 floats per photo), centred on the mean over photos so an average photo, and a held-out view
+    rendered without correction, see the field's own colour."""
+    idx = dr.arange(mi.UInt32, dr.width(exposure) // 6)
+
+    def centred(offset):
+        per_photo = dr.gather(mi.Array3f, exposure, 2 * idx + offset)
+        mean = mi.Array3f(*(dr.mean(c) for c in per_photo))
+        return dr.gather(mi.Array3f, exposure, 2 * photo + offset) - mean
+
+    return rgb * dr.exp(centred(0)) + centred(1)
+
+
 def train_step(field, opt, rays: TrainRays, perm, start: int, n: int, step: int, background, cfg):
     """One step on rays perm[start:start + n]; returns (colour MSE Float, RayOutput)."""
     ids = dr.gather(mi.UInt32, perm, dr.opaque(mi.UInt32, start) + dr.arange(mi.UInt32, n))
@@ -338,10 +362,13 @@ def train_step(field, opt, rays: TrainRays, perm, start: int, n: int, step: int,
     out = field.render(dr.gather(mi.Array3f, rays.origins, ids), dr.gather(mi.Array3f, rays.dirs, ids), jitter,
                        background_color(opt, background))
     target = dr.gather(mi.Array3f, rays.rgb, ids)
-    mse = dr.mean(dr.squared_norm(out.rgb - target)) / 3.0
+    rgb = out.rgb if "exposure" not in opt else exposed(out.rgb, opt["exposure"], dr.gather(mi.UInt32, rays.image, ids))
+    mse = dr.mean(dr.squared_norm(rgb - target)) / 3.0
     loss = mse
     if cfg.model == "nerf":  # the paper's loss: coarse and fine colour errors, summed
-        loss = loss + dr.mean(dr.squared_norm(out.coarse_rgb - target)) / 3.0
+        coarse = out.coarse_rgb if "exposure" not in opt else exposed(out.coarse_rgb, opt["exposure"],
+                                                                       dr.gather(mi.UInt32, rays.image, ids))
+        loss = loss + dr.mean(dr.squared_norm(coarse - target)) / 3.0
     if cfg.fit.distortion_weight > 0 and out.distortion is not None:
         loss = loss + cfg.fit.distortion_weight * out.distortion
     if cfg.fit.tv_weight > 0 and cfg.model == "grid":
@@ -404,7 +431,7 @@ def fit(dataset: Dataset, cfg: RunConfig, run_dir: Path, resume: bool = False, p
         opt = restore(field, state, cfg, background, path)
         step, elapsed = int(state["step"]), float(state["elapsed_s"])
     else:
-        opt = make_optimizer(cfg, field.initial_params(), background)
+        opt = make_optimizer(cfg, field.initial_params(), background, len(dataset.train))
     records = [r for r in read_metrics(run_dir) if r.epoch <= epoch] if resume else []
     run_dir.mkdir(parents=True, exist_ok=True)
     cfg.save(run_dir / "config.json")

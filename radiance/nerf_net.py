@@ -177,27 +177,40 @@ class _BlasNerf(dr.CustomOp):
             gb += dy.sum(axis=1)
 
         for j in range(nb):
-            gs, gr = g_out[j, :1], g_out[j, 1:]
-            accumulate(L + 3, gr, g[j])
+            # Samples whose output gradients are exactly zero (no weight and ReLU-dead density: empty
+            # space) add nothing to any weight gradient: keep only the others' columns (exact, not a cut-off).
+            live = np.flatnonzero(np.any(g_out[j] != 0, axis=0))
+            if live.size == 0:
+                continue
+            dense = live.size > 0.75 * CHUNK  # mostly live: the copies would cost more than they save
+
+            def cols(arr):
+                return arr if dense else arr[:, live]
+
+            gs, gr = cols(g_out[j, :1]), cols(g_out[j, 1:])
+            g_j = cols(g[j])
+            accumulate(L + 3, gr, g_j)
             dg = layers[L + 3][0].T @ gr
-            dg *= g[j] > 0
-            accumulate(L + 2, dg, z[j])
+            dg *= g_j > 0
+            accumulate(L + 2, dg, cols(z[j]))
             dfeat = layers[L + 2][0][:, :W].T @ dg
-            h = acts[L - 1][j]  # skip < L - 1: the last trunk layer's output is plain
+            h = cols(acts[L - 1][j])  # skip < L - 1: the last trunk layer's output is plain
             accumulate(L + 1, dfeat, h)
             accumulate(L, gs, h)
             dh = layers[L + 1][0].T @ dfeat
             dh += layers[L][0].T @ gs
+            a_prev = h
             for i in reversed(range(L)):
-                a = acts[i][j][P:] if i == net.skip else acts[i][j]
-                dh *= a > 0
+                a = a_prev
                 if i == 0:
-                    inp = x[j, :P]
+                    inp = cols(x[j, :P])
                 elif i == net.skip + 1:
-                    inp = acts[net.skip][j]
+                    inp = cols(acts[net.skip][j])
                 else:
-                    inp = acts[i - 1][j][P:] if i - 1 == net.skip else acts[i - 1][j]
+                    inp = cols(acts[i - 1][j])
+                dh *= a > 0
                 accumulate(i, dh, inp)
+                a_prev = inp[P:] if i - 1 == net.skip else inp
                 if i > 0:
                     w = layers[i][0][:, P:] if i == net.skip + 1 else layers[i][0]
                     dh = w.T @ dh

@@ -29,7 +29,7 @@ STATE = "run_state.json"
 class Stage:
     """One step: its name, the ``radiance`` command line it runs, and the files it reads and writes.
 
-    inputs / outputs: files, or folders standing for every file inside them.
+    inputs: files, or folders standing for themselves and every file inside them; outputs: files.
     """
 
     name: str
@@ -121,7 +121,8 @@ def downscale_for(scene: Path, res: int) -> int:
     """Whole-number downscale that brings SCENE/images' longest side to at most ``res`` pixels."""
     from PIL import Image
 
-    first = min((p for p in (scene / "images").iterdir() if p.is_file()), default=None)
+    folder = scene / "images"
+    first = min((p for p in folder.iterdir() if p.is_file()), default=None) if folder.is_dir() else None
     if first is None:
         raise InputError(f"{scene / 'images'} holds no images; re-run `radiance poses`")
     with Image.open(first) as im:

@@ -115,7 +115,8 @@ def march_unbounded(origins, dirs, box_min, box_max, step: float, max_inner: int
         inner = (s >= a) & (s < a + max_inner)
         k = dr.select(s < a, s, s - max_inner - a + b)
         t_inner = dr.gather(mi.Float, t_in, ray) + (mi.Float(s - a) + j) * step
-        t_outer = dr.rcp(1.0 / t_near - (mi.Float(k) + j) * du)
+        # the last slot's disparity can round to 0 (t = inf, then NaN): keep it at 1% of a slot or more
+        t_outer = dr.rcp(dr.maximum(1.0 / t_near - (mi.Float(k) + j) * du, 0.01 * du))
         valid = dr.select(inner, t_inner < dr.gather(mi.Float, t_out, ray), (s < a) | (k < n_outer))
         return ray, dr.select(inner, t_inner, t_outer), ~inner, valid
 

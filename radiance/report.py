@@ -115,7 +115,7 @@ def load_data(run: RunFiles):
     try:
         return load_dataset(run.config["data"], downscale=run.config.get("downscale", 1),
                             holdout_every=run.config.get("holdout_every"), center=frame.get("center"),
-                            radius=frame.get("radius"), up=frame.get("up"))
+                            radius=frame.get("radius"), up=frame.get("up"), masks=run.config.get("masks"))
     except (InputError, KeyError, TypeError, AttributeError):
         return None
 
@@ -138,7 +138,11 @@ class PosesFiles:
 
 
 def read_poses(scene: Path) -> PosesFiles | None:
-    """SCENE's COLMAP files (see the module docstring), or None when it has no readable sparse/0."""
+    """SCENE's COLMAP files (see the module docstring), or None when it has no readable sparse/0.
+
+    Registration details need colmap/stages.json and features.args.json (``radiance poses`` writes both);
+    without them only the model's own photos and points are known.
+    """
     from radiance.colmap_model import load_sparse_model
 
     scene = Path(scene)
@@ -148,15 +152,23 @@ def read_poses(scene: Path) -> PosesFiles | None:
         return None
     stages, args = scene / "colmap" / "stages.json", scene / "colmap" / "features.args.json"
     done = _read_json(stages, "re-run `radiance poses`") if stages.is_file() else {}
-    photos = tuple(_read_json(args, "re-run `radiance poses`").get("names", ())) if args.is_file() else ()
-    mapped = done.get("map", {}).get("result", {})
-    models = mapped.get("models", [])
-    photo_dir = scene / "colmap" / "input"
-    if not photos or not all((photo_dir / n).is_file() for n in photos):
+    args = _read_json(args, "re-run `radiance poses`") if args.is_file() else {}
+    done, args = (d if isinstance(d, dict) else {} for d in (done, args))
+    try:
+        photos = tuple(args.get("names", ()))
+        mapped = done.get("map", {}).get("result", {})
+        models = mapped.get("models", [])
+        others = tuple(tuple(m["names"]) for m in models[1:])
+        dropped, reproj = tuple(mapped.get("dropped", ())), float(models[0]["reproj"]) if models else None
+        matcher = done.get("match", {}).get("result", {}).get("matcher")
+    except (AttributeError, KeyError, TypeError, ValueError, IndexError):  # another layout: model facts only
+        photos, others, dropped, reproj, matcher = (), (), (), None, None
+    # The photos as COLMAP read them: its working copies, or the folder it read in place (imgs2poses.py).
+    dirs = [scene / "colmap" / "input"] + ([Path(args["image_dir"])] if isinstance(args.get("image_dir"), str) else [])
+    photo_dir = next((d for d in dirs if photos and all((d / n).is_file() for n in photos)), None)
+    if photo_dir is None:
         photos, photo_dir = tuple(model.names), scene / "images"
-    return PosesFiles(photos, photo_dir, tuple(model.names), tuple(mapped.get("dropped", ())),
-                      tuple(tuple(m["names"]) for m in models[1:]), done.get("match", {}).get("result", {})
-                      .get("matcher"), float(models[0]["reproj"]) if models else None, model.points,
+    return PosesFiles(photos, photo_dir, tuple(model.names), dropped, others, matcher, reproj, model.points,
                       list(model.cameras))
 
 

@@ -15,8 +15,8 @@ from test_poses import BEER, noise_photo, small_beer
 
 pytestmark = pytest.mark.skipif(not BEER.is_dir(), reason="beer photos not available")
 
-# 360x640 photos pose in seconds; --res 40 trains on 22x40 images (downscale 16): 3 steps an epoch.
-ARGS = ["--matcher", "sequential", "--preset", "tiny", "--epochs", "2", "--res", "40", "--batch-rays", "2048",
+# 360x640 photos pose in seconds; --res 32 trains on 18x32 images (downscale 20): one step an epoch.
+ARGS = ["--matcher", "sequential", "--preset", "tiny", "--epochs", "1", "--res", "32", "--batch-rays", "4096",
         "--frames", "4", "--no-progress"]
 ALL = ("poses", "fit", "render", "report")
 
@@ -46,8 +46,8 @@ def test_run_skips_what_is_up_to_date_and_reruns_what_follows_a_change(tmp_path,
     assert "<td>zz_noise.jpg</td><td>not placed</td>" in page
     assert "mean reprojection error" in page and "(sparse/0/points3D.bin)" in page
     records = json.loads((scene / "run_grid" / "metrics.json").read_text())
-    assert f"{records[-1]['psnr']:.2f} dB after 2 epochs" in page
-    assert json.loads((scene / "run_grid" / "config.json").read_text())["downscale"] == 16
+    assert f"{records[-1]['psnr']:.2f} dB after 1 epoch" in page
+    assert json.loads((scene / "run_grid" / "config.json").read_text())["downscale"] == 20
     first = mtimes(scene)
 
     assert main(run) == 0  # nothing changed: every stage skipped, nothing rewritten
@@ -63,11 +63,11 @@ def test_run_skips_what_is_up_to_date_and_reruns_what_follows_a_change(tmp_path,
     assert main(run) == 0
     assert stages(capsys.readouterr().err) == dict.fromkeys(ALL, "running")
 
-    assert main([*run, "--epochs", "3"]) == 0  # a longer fit continues from the last checkpoint
+    assert main([*run, "--epochs", "2"]) == 0  # a longer fit continues from the last checkpoint
     assert stages(capsys.readouterr().err) == {"poses": "up to date", "fit": "resuming", "render": "running",
                                                "report": "running"}
-    assert [r["epoch"] for r in json.loads((scene / "run_grid" / "metrics.json").read_text())] == [1, 2, 3]
-    assert "dB after 3 epochs" in (scene / "report.html").read_text()
+    assert [r["epoch"] for r in json.loads((scene / "run_grid" / "metrics.json").read_text())] == [1, 2]
+    assert "dB after 2 epochs" in (scene / "report.html").read_text()
 
     chromium = find_chromium()
     if chromium is None:

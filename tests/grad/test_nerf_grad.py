@@ -11,23 +11,26 @@ from radiance.nerf import COARSE_KEY, FINE_KEY, MlpField
 from radiance.nerf_net import CHUNK, NerfNet
 
 
-def run(net, weights: np.ndarray, x: np.ndarray, pos_dim: int):
-    """(raw density, colour logits (3, N), d loss / d weights) for loss = sum(s^2 + 2 c0 - c1 + c2^2)."""
+def run(net, weights: np.ndarray, x: np.ndarray, pos_dim: int, keep_every: int = 1):
+    """(raw density, colour logits (3, N), d loss / d weights) for loss = sum(s^2 + 2 c0 - c1 + c2^2) over
+    every keep_every-th sample (the others get exactly zero output gradients, as empty space does)."""
     w = mi.Float(weights.astype(np.float32))
     dr.enable_grad(w)
     xs = [mi.Float(r.astype(np.float32)) for r in x]
     s, c = net(w, xs[:pos_dim], xs[pos_dim:])
-    dr.backward(dr.sum(s * s + 2.0 * c.x - c.y + c.z * c.z))
+    kept = dr.arange(mi.UInt32, x.shape[1]) % keep_every == 0
+    dr.backward(dr.sum(dr.select(kept, s * s + 2.0 * c.x - c.y + c.z * c.z, 0.0)))
     return np.asarray(s), np.stack([np.asarray(v) for v in c]), np.asarray(dr.grad(w))
 
 
-@pytest.mark.parametrize("skip, width", [(0, 7), (1, CHUNK + 333)])  # skip placement; one and two blocks
-def test_blas_network_matches_cooperative_vectors(skip, width):
+# skip placement; one and two blocks; every sample or every 3rd with a gradient (the compacted backward)
+@pytest.mark.parametrize("skip, width, keep_every", [(0, 7, 1), (1, CHUNK + 333, 1), (1, CHUNK + 333, 3)])
+def test_blas_network_matches_cooperative_vectors(skip, width, keep_every):
     kw = dict(pos_dim=9, dir_dim=6, layers=3, width=16, skip=skip, dir_width=8, seed=4)
     blas, coop = NerfNet(**kw, blas=True), NerfNet(**kw, blas=False)
     x = np.random.default_rng(0).normal(size=(15, width))
     weights = np.asarray(coop.initial)
-    for a, b in zip(run(blas, weights, x, 9), run(coop, weights, x, 9)):
+    for a, b in zip(run(blas, weights, x, 9, keep_every), run(coop, weights, x, 9, keep_every)):
         np.testing.assert_allclose(a, b, rtol=1e-4, atol=1e-4 * np.abs(b).max())
 
 

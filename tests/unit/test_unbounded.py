@@ -48,3 +48,15 @@ def test_contraction_keeps_the_box_and_squeezes_infinity_into_the_shell():
     np.testing.assert_allclose(u[2], [0.25, 0.25, 0.25], atol=1e-6)
     np.testing.assert_allclose(u[3], [0.5, (2 - 1 / 3) / 4 + 0.5, 0.5], atol=1e-6)  # 3 half-extents up
     assert u[4][0] > 0.999 and u[5][0] < 0.001 and abs(u[5][1] - 0.25) < 1e-3  # far away: at the shell's edge
+
+
+def test_last_background_sample_stays_finite_for_any_jitter():
+    n = 64
+    o = np.tile([[0.0, 0.0, 5.0]], (n, 1)).astype(np.float32)
+    d = np.tile([[0.0, 0.6, 0.8]], (n, 1)).astype(np.float32)  # misses the box: every slot is background
+    jitter = mi.Float(np.float32(1 - 2 ** -24) * np.ones(n, np.float32))  # (k + j) du rounds to 1 / t_near
+    s = march_unbounded(mi.Array3f(o.T), mi.Array3f(d.T), [-1, -1, -1], [1, 1, 1], 0.1, 40, 64, 2.5, jitter,
+                        everywhere, everywhere)
+    field = VoxelField(FieldConfig(grid_res=8, grid_res_start=8, features=2, hidden=8, outer_res=8), [-1] * 3, [1] * 3)
+    p = mi.Point3f(o[0]) + mi.Point3f(d[0]) * s.t
+    assert np.all(np.isfinite(np.asarray(s.t))) and np.all(np.isfinite(np.asarray(field.outer_unit(p))))
