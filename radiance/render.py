@@ -87,8 +87,9 @@ def march(origins, dirs, box_min, box_max, step: float, max_samples: int, jitter
 
 def march_unbounded(origins, dirs, box_min, box_max, step: float, max_inner: int, n_outer: int,
                     t_near: float, jitter: mi.Float, occupied, occupied_outer) -> Samples:
-    """Samples inside the box every ``step`` (as ``march``) and ``n_outer`` outside it, evenly spaced in
-    disparity (1/t) from ``t_near`` to infinity, merged front to back per ray.
+    """Samples inside the box every ``step`` (as ``march``) and up to ``n_outer`` outside it, evenly spaced
+    in disparity (1/t) from ``t_near`` to infinity, merged front to back per ray: a ray that crosses the box
+    gets background samples only behind it, a ray that misses it gets them all along.
 
     Each ray has n_outer + max_inner slots: the outer samples before the box entry, then the box's, then
     the outer samples after its exit (outer samples that fall inside the box are skipped), so the kept
@@ -104,7 +105,7 @@ def march_unbounded(origins, dirs, box_min, box_max, step: float, max_inner: int
     first_out = dr.select(hit, dr.clip(dr.floor((1.0 / t_near - dr.rcp(t_out)) / du - jitter) + 1, 0, n_outer),
                           n_outer)
     first_in, first_out = mi.UInt32(first_in), mi.UInt32(dr.maximum(first_out, first_in))
-    dr.eval(t_in, t_out, first_in, first_out)
+    dr.eval(t_in, t_out, first_in, first_out, hit)
     slots = n_outer + max_inner
 
     def place(idx):
@@ -117,7 +118,10 @@ def march_unbounded(origins, dirs, box_min, box_max, step: float, max_inner: int
         t_inner = dr.gather(mi.Float, t_in, ray) + (mi.Float(s - a) + j) * step
         # the last slot's disparity can round to 0 (t = inf, then NaN): keep it at 1% of a slot or more
         t_outer = dr.rcp(dr.maximum(1.0 / t_near - (mi.Float(k) + j) * du, 0.01 * du))
-        valid = dr.select(inner, t_inner < dr.gather(mi.Float, t_out, ray), (s < a) | (k < n_outer))
+        # a ray through the box meets free space before it: background samples only behind the box
+        # (samples in front of it let every photo paint floaters just before its camera)
+        front = (s < a) & ~dr.gather(mi.Bool, hit, ray)
+        valid = dr.select(inner, t_inner < dr.gather(mi.Float, t_out, ray), front | ((s >= a) & (k < n_outer)))
         return ray, dr.select(inner, t_inner, t_outer), ~inner, valid
 
     ray, t, outer, valid = place(dr.arange(mi.UInt32, n_rays * slots))

@@ -13,7 +13,7 @@ def everywhere(p):
     return dr.full(mi.Bool, True, dr.width(p))
 
 
-def test_unbounded_march_is_front_to_back_and_splits_inside_from_outside():
+def test_unbounded_march_is_front_to_back_and_puts_background_behind_the_box():
     rng = np.random.default_rng(0)
     n, n_outer, t_near = 300, 16, 0.2
     o = rng.normal(size=(n, 3)) * 3
@@ -35,7 +35,9 @@ def test_unbounded_march_is_front_to_back_and_splits_inside_from_outside():
         assert np.all(disparity > 0) and np.all(disparity < 1.0 / t_near + 1e-4)
         if oo.all():
             assert len(oo) == n_outer  # a ray that misses the box keeps every outer sample
-        crossing += (~oo).any() and oo[-1]
+        if (~oo).any():  # through the box: free space in front of it, background only behind it
+            assert tt[oo].min(initial=np.inf) > tt[~oo].max()
+            crossing += oo.any()
     assert crossing > 10  # rays through the box continue into the background behind it
 
 
