@@ -3,8 +3,9 @@
 Times --steps training steps (after --warmup) of ``radiance.fit.train_step`` on a dataset (default: the
 `table` scene at 100x100 that benchmarks/compare.py renders) and prints seconds per step, training rays/s,
 network samples/s and "full rays"/s (samples / (64 + 64 + 128): rays that each get every sample, as in a
-PyTorch NeRF, whose figure on these 2 cores is ~100 rays/s, PERF.md), plus a 256x256x4096 sgemm's rate
-measured just before, to show how busy the machine was. Usage:
+PyTorch NeRF; rays that miss the scene's box get no samples here), plus a 256x256x4096 sgemm's rate
+measured before and after, to show how busy the machine was. benchmarks/nerf_torch_reference.py times a
+PyTorch NeRF doing the same work on the same machine; run both back to back. Usage:
 
     .venv/bin/python benchmarks/nerf_speed.py [--data out/bench/compare_table100] [--steps 5] [--warmup 2]
 """

@@ -12,6 +12,11 @@ table 0.059 deg / 0.13%, glossy 0.088 deg / 0.24%: PASS. thin, with a plain chec
 the model folds (a 12-fold symmetric cage on a periodic checker; only 14 of 60 cameras fit one similarity).
 thin with the checker tinted by dead-leaves patches (now the scene's texture): no fold, 0.139 deg /
 0.258%, but 54/60 register: the six lowest views (13-15 degrees of elevation) see the slab edge-on: FAIL.
+Why (2026-12-16): the mapper places all 60, but those six hold ~800 SIFT keypoints against ~2500 for the
+others and keep 0.03-0.16x the median observations at 3.5-13.5x the median reprojection error; with the
+unreliable-view rule (radiance.colmap._drop_unreliable) off, one is flipped by 178 deg and the others are
+0.3-4.4 deg / 0.3-8% off, so dropping them is right. Tinting the ball's fine texture with large patches
+added no keypoints in those views (795 against 796) and registered 55/60.
 """
 
 from __future__ import annotations

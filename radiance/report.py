@@ -453,7 +453,9 @@ def summary_section(runs: list[RunFiles], poses: PosesFiles | None, data, sectio
     rows = []
     for r in runs:
         last, tag = r.metrics[-1], f" ({r.label})" if len(runs) > 1 else ""
-        rows += [(f"held-out PSNR{tag}", f"{_num(last.get('psnr'), 2)} dB after {progress(last):.3g} epochs"),
+        epochs = progress(last)
+        rows += [(f"held-out PSNR{tag}",
+                  f"{_num(last.get('psnr'), 2)} dB after {epochs:.3g} epoch{'' if epochs == 1 else 's'}"),
                  (f"held-out SSIM{tag}", _num(last.get("ssim"), 4)),
                  (f"training time{tag}", f"{_num(last.get('elapsed_s'), 1)} s")]
         views = (r.views or {}).get("views", [])
