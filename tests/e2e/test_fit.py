@@ -70,6 +70,16 @@ def test_checkpoints_are_plain_numeric_arrays(run):
     assert kinds <= set("biuf")
 
 
+def test_a_non_numeric_state_is_refused_before_anything_is_written(run, tmp_path):
+    cfg, ds = fitting.load_run(run)
+    field, opt, _ = fitting.restore_run(run, cfg, ds, 6)
+    state = field.state
+    field.state = lambda o: {**state(o), "note": np.array(["text"], dtype=object)}
+    with pytest.raises(TypeError, match="field.note"):
+        fitting.save_checkpoint(tmp_path / "ckpt" / "epoch_001.npz", field, opt, 1, 0, 0.0)
+    assert not (tmp_path / "ckpt").exists()
+
+
 def test_render_writes_every_file(run):
     assert main(["render", str(run), "--frames", "4", "--no-progress"]) == 0
     test = run / "render" / "test"
