@@ -127,6 +127,9 @@ def _add_fit(sub):
                    help="background grid (cells per axis) for what lies outside the box: floor, walls, room; "
                         "0 = none (default: 64 for photos, 0 for renders with a known background)")
     p.add_argument("--distortion", type=float, help="distortion-loss weight (mip-NeRF 360; concentrates weights)")
+    p.add_argument("--ndc", choices=["auto", "on", "off"],
+                   help="model the scene in normalized device coordinates, samples linear in disparity out to "
+                        "infinity (forward-facing captures, as LLFF); auto: on when every camera looks one way")
     p.add_argument("--seed", type=int)
     p.add_argument("--device", choices=["cpu", "cuda"])
     p.add_argument("--no-progress", action="store_true", help="no progress bar (epoch lines only)")
@@ -187,11 +190,11 @@ def _fit_config(args):
              "background": (cfg.fit, "background"), "tv": (cfg.fit, "tv_weight"),
              "distortion": (cfg.fit, "distortion_weight"), "grid_res": (cfg.field, "grid_res"),
              "budget": (cfg.fit, "budget_minutes"), "eval_every": (cfg.fit, "eval_every"),
-             "outer_res": (cfg.field, "outer_res"), "masks": (cfg, "masks"),
+             "outer_res": (cfg.field, "outer_res"), "ndc": (cfg.field, "ndc"), "masks": (cfg, "masks"),
              "exposure": (cfg.fit, "exposure")}
     flags.update({flag: (cfg.nerf, attr) for flag, attr in NERF_ATTRS.items()})
     only = {**{flag: "nerf" for flag in NERF_ATTRS}, "grid_res": "grid", "tv": "grid", "distortion": "grid",
-            "outer_res": "grid"}
+            "outer_res": "grid", "ndc": "grid"}
     for flag, (obj, attr) in flags.items():
         value = getattr(args, flag)
         if value is not None:
@@ -235,7 +238,7 @@ def _cmd_fit(args) -> int:
     run_dir = Path(args.resume or args.out)
     backend.use_variant(cfg.device)
     from radiance.dataset import load_dataset
-    from radiance.fit import fit, latest_epoch
+    from radiance.fit import fit, latest_epoch, outer_resolution, uses_ndc
     from radiance.frame import describe as frame_text
 
     if args.resume and cfg.fit.epochs < latest_epoch(run_dir):
@@ -245,6 +248,10 @@ def _cmd_fit(args) -> int:
     dataset = load_dataset(cfg.data, downscale=cfg.downscale, holdout_every=cfg.holdout_every,
                            center=cfg.frame.center, radius=cfg.frame.radius, up=cfg.frame.up, masks=cfg.masks)
     print(f"scene frame: {frame_text(dataset.frame)}")
+    if cfg.model == "grid":
+        print("sampling: " + ("normalized device coordinates (linear in disparity, to infinity)"
+                              if uses_ndc(cfg, dataset) else "world box" + (" + background grid"
+                                                                          if outer_resolution(cfg, dataset) else "")))
     result = fit(dataset, cfg, run_dir, resume=bool(args.resume), progress=not args.no_progress)
     last = result.metrics[-1] if result.metrics else None
     if last:
@@ -347,6 +354,7 @@ def _add_run(sub):
                        ("--budget", positive_float), ("--eval-every", positive)):
         p.add_argument(flag, type=kind, help=f"fit: as radiance fit {flag}")
     p.add_argument("--background", choices=["auto", "white", "black", "learned"], help="fit: background")
+    p.add_argument("--ndc", choices=["auto", "on", "off"], help="fit: as radiance fit --ndc")
     p.add_argument("--masks", metavar="DIR", help="fit: per-photo object masks, as radiance fit --masks")
     p.add_argument("--exposure", action="store_true", help="fit: a learned exposure per photo")
     for flag, meta in (("--center", "X,Y,Z"), ("--radius", "R"), ("--up", "X,Y,Z")):
@@ -374,7 +382,7 @@ def _cmd_run(args) -> int:
     opts = RunOptions(Path(args.photos), Path(args.out), model=args.model, epochs=args.epochs, res=args.res,
                       poses_flags=_flags(args, ("matcher", "max_size"), ("per_image_camera",)),
                       fit_flags=_flags(args, ("preset", "downscale", "batch_rays", "grid_res", "outer_res",
-                                              "holdout_every", "tv", "distortion", "seed", "background", "budget",
+                                              "holdout_every", "tv", "distortion", "ndc", "seed", "background", "budget",
                                               "eval_every", "device", "center", "radius", "up", "masks"),
                                         ("exposure",)),
                       render_flags=_flags(args, ("frames", "path", "device"), ("no_orbit",)),

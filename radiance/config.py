@@ -24,6 +24,9 @@ class FieldConfig:
     outer_res: cells per axis of the background grid over the contracted space outside the box
         (0: no background model, the box is all there is; -1: 64 for photos, 0 for datasets with a
         known background colour such as synth renders); outer_samples: its samples per ray.
+    ndc: "on" models the scene in normalized device coordinates (forward-facing captures: samples linear in
+        disparity out to infinity, no background grid), "off" in the world box, "auto" on for a
+        forward-facing capture with near/far bounds. The NeRF baseline always uses its world box.
     """
 
     grid_res: int = 160
@@ -35,6 +38,7 @@ class FieldConfig:
     alpha_init: float = 4e-3
     outer_res: int = -1
     outer_samples: int = 64
+    ndc: str = "auto"
 
 
 @dataclass

@@ -14,6 +14,11 @@ everything out to infinity lands in the shell between [-1, 1]^3 and [-2, 2]^3), 
 or a far room are modelled there instead of as floaters inside the box. An outer sample's raw density is
 its optical depth directly (softplus(raw + outer_shift)): samples are about evenly spaced in contracted
 space, so one value per sample plays the role of density x step.
+
+Forward-facing captures (``ndc``, a frame.NdcSpace): the box is a box of normalized device coordinates
+reaching from the near plane to infinity, so samples uniform in it are linear in disparity (as NeRF's
+LLFF scenes); rays are converted on entry, depth is given back in world units, and the view direction
+fed to the decoder stays the world one. It needs no background grid: NDC already reaches infinity.
 """
 
 from __future__ import annotations
@@ -27,8 +32,8 @@ from scipy.ndimage import maximum_filter
 
 from radiance.config import FieldConfig
 from radiance.mlp import MLP
-from radiance.render import (RayOutput, composite_weights, distortion, march, march_unbounded, ray_sum, sigmoid,
-                             softplus)
+from radiance.render import (RayOutput, composite_weights, distortion, march, march_unbounded, ndc_rays, ray_sum,
+                             sigmoid, softplus, world_t)
 
 MLP_KEY = "mlp.weights"
 
@@ -65,12 +70,16 @@ def resample(tensor: mi.TensorXf, shape: tuple[int, int, int]) -> mi.TensorXf:
 class VoxelField:
     """Density grid (1 channel) + feature grid (C channels) + MLP colour decoder over a world box.
 
-    box_min, box_max: (3,) world-space corners of the modelled region.
+    box_min, box_max: (3,) corners of the modelled region: world space, or NDC when ``ndc`` is given.
     """
 
     def __init__(self, cfg: FieldConfig, box_min, box_max, seed: int = 0, step_ratio: float = 0.5,
-                 weight_threshold: float = 1e-4, distortion_weight: float = 0.0, outer_near: float = 0.0):
+                 weight_threshold: float = 1e-4, distortion_weight: float = 0.0, outer_near: float = 0.0,
+                 ndc=None):
+        if ndc is not None and cfg.outer_res > 0:
+            raise ValueError("a field in normalized device coordinates has no background grid (outer_res 0)")
         self.cfg = cfg
+        self.ndc = ndc
         self.step_ratio = step_ratio  # march step, in voxels of the current grid
         self.weight_threshold = weight_threshold  # samples below it skip the colour MLP
         self.distortion_weight = distortion_weight  # > 0: render() also returns the distortion loss
@@ -105,8 +114,9 @@ class VoxelField:
 
     @property
     def center(self) -> np.ndarray:
-        """(3,) world-space centre of the box."""
-        return 0.5 * (self.box_min + self.box_max)
+        """(3,) world-space centre of the box (for an NDC box, the world point at its centre)."""
+        mid = 0.5 * (self.box_min + self.box_max)
+        return mid if self.ndc is None else self.ndc.to_world(mid[None])[0]
 
     @property
     def step(self) -> float:
@@ -210,8 +220,13 @@ class VoxelField:
         """Render n_rays rays: march the occupied cells, composite, decode colour where it matters.
 
         background: Array3f of width 1 (or n_rays), the colour behind the box.
+        origins, dirs: world space (an NDC field converts them itself).
         """
         n_rays = dr.width(origins)
+        view_dirs = dirs
+        if self.ndc is not None:
+            nd = ndc_rays(self.ndc, origins, dirs)
+            origins, dirs = nd.origins, nd.dirs
         step = self.step * self.step_ratio
         diag = float(np.linalg.norm(self.box_max - self.box_min))
         max_samples = int(math.ceil(diag / step)) + 1
@@ -234,6 +249,10 @@ class VoxelField:
         w = composite_weights(s.ray, tau, n_rays)
         opacity = ray_sum(w, s.ray, n_rays)
         depth = ray_sum(w * s.t, s.ray, n_rays)
+        if self.ndc is not None:  # the mean NDC distance, in world units (a mean of world t would let the
+            # faint samples near infinity dominate)
+            mean_t = depth / dr.maximum(opacity, 1e-6)
+            depth = opacity * world_t(nd, dr.arange(mi.UInt32, n_rays), mean_t, self.ndc.near)
         # Only samples that contribute get the MLP (the costly part): compact them.
         sel = dr.compress(dr.detach(w) > self.weight_threshold)
         n_color = dr.width(sel)
@@ -241,7 +260,8 @@ class VoxelField:
         if n_color:
             ray_c = dr.gather(mi.UInt32, s.ray, sel)
             outer = dr.gather(mi.Bool, s.outer, sel) if self.outer else None
-            c = self.color(dr.gather(mi.Array3f, p, sel), dr.gather(mi.Array3f, d, sel), outer)
+            view = d if self.ndc is None else dr.gather(mi.Array3f, view_dirs, s.ray)
+            c = self.color(dr.gather(mi.Array3f, p, sel), dr.gather(mi.Array3f, view, sel), outer)
             w_c = dr.gather(mi.Float, w, sel, mode=dr.ReduceMode.Local)  # Local: see render.sum_before
             rgb = ray_sum(w_c * c, ray_c, n_rays)
         rgb = rgb + (1.0 - opacity) * background

@@ -27,6 +27,7 @@ import numpy as np
 from drjit.opt import Adam
 from tqdm import tqdm
 
+from radiance import frame
 from radiance.config import RunConfig
 from radiance.dataset import Dataset
 from radiance.errors import InputError
@@ -204,8 +205,24 @@ def outer_resolution(cfg: RunConfig, dataset: Dataset) -> int:
     return 0 if dataset.background is not None else 64
 
 
+def uses_ndc(cfg: RunConfig, dataset: Dataset) -> bool:
+    """Whether the voxel grid lives in normalized device coordinates: cfg.field.ndc "on" or "off", or for
+    "auto" when the capture is forward-facing (dataset.frame) and has near/far bounds. InputError for "on"
+    without bounds or an unknown value."""
+    choice = cfg.field.ndc
+    if choice not in ("auto", "on", "off"):
+        raise InputError(f"unknown ndc setting {choice!r}; use auto, on or off")
+    if choice == "on" and dataset.bounds is None:
+        raise InputError(f"{dataset.root}: --ndc on needs near/far bounds (poses_bounds.npy, a COLMAP model or "
+                         "a synth dataset); use --ndc off")
+    if choice == "auto":
+        return dataset.frame is not None and dataset.frame.forward_facing and dataset.bounds is not None
+    return choice == "on"
+
+
 def make_field(cfg: RunConfig, dataset: Dataset) -> Field:
-    """The model cfg.model names, over the dataset's scene box (see scene_box)."""
+    """The model cfg.model names, over the dataset's scene box (see scene_box), or for a grid in normalized
+    device coordinates (uses_ndc) over the NDC box of the photos' views, with no background grid."""
     if cfg.model not in MODELS:
         raise InputError(f"unknown model {cfg.model!r}; use one of {', '.join(MODELS)}")
     box_min, box_max = scene_box(dataset)
@@ -215,9 +232,15 @@ def make_field(cfg: RunConfig, dataset: Dataset) -> Field:
         except ValueError as exc:
             raise InputError(f"bad NeRF settings: {exc}") from None
     near = 0.5 * float(np.min(dataset.bounds[:, 0])) if dataset.bounds is not None else 0.0
-    return VoxelField(replace(cfg.field, outer_res=outer_resolution(cfg, dataset)), box_min, box_max, seed=cfg.fit.seed, step_ratio=cfg.fit.step_ratio,
-                      weight_threshold=cfg.fit.weight_threshold, distortion_weight=cfg.fit.distortion_weight,
-                      outer_near=near)
+    space, outer_res = None, outer_resolution(cfg, dataset)
+    if uses_ndc(cfg, dataset):
+        if cfg.field.outer_res > 0:
+            raise InputError("--outer-res needs a world-box fit: an NDC grid already reaches infinity (or --ndc off)")
+        space, outer_res = frame.ndc_space(dataset.cameras, dataset.bounds), 0
+        box_min, box_max = frame.ndc_box(space, dataset.cameras)
+    return VoxelField(replace(cfg.field, outer_res=outer_res), box_min, box_max, seed=cfg.fit.seed,
+                      step_ratio=cfg.fit.step_ratio, weight_threshold=cfg.fit.weight_threshold,
+                      distortion_weight=cfg.fit.distortion_weight, outer_near=near, ndc=space)
 
 
 # ---------------------------------------------------------------- checkpoints

@@ -361,3 +361,75 @@ def spiral_path(cameras, bounds: np.ndarray, n_frames: int, size: int = 0, up=No
         eye = origin + offset @ rot
         out.append(Camera(look_at(eye, focus, up), fx, fy, w / 2, h / 2, w, h))
     return out
+
+
+# ---------------------------------------------------------------- normalized device coordinates
+
+NDC_NEAR_FRACTION = 0.75  # the NDC near plane at 0.75 x the smallest near bound (LLFF's bd_factor)
+
+
+@dataclass(frozen=True)
+class NdcSpace:
+    """Normalized device coordinates of a forward-facing capture (as NeRF does for LLFF scenes).
+
+    ref_from_world: (4, 4) rigid transform to the reference camera (the mean pose, OpenCV axes);
+    near: its near plane (world units along its +z); scale: (2 fx / W, 2 fy / H) of the photos.
+    A point (x, y, z) of the reference frame, z >= near, maps to (sx x / z, sy y / z, 1 - 2 near / z):
+    the near plane goes to z' = -1, infinity to z' = 1, and z' is linear in disparity 1 / z, so a grid
+    uniform in NDC samples near things finely and far things coarsely. Lines stay lines.
+    """
+
+    ref_from_world: np.ndarray
+    near: float
+    scale: tuple[float, float]
+
+    def to_ndc(self, points: np.ndarray) -> np.ndarray:
+        """(N, 3) world points (in front of the near plane) -> (N, 3) NDC points."""
+        p = np.asarray(points, np.float64) @ self.ref_from_world[:3, :3].T + self.ref_from_world[:3, 3]
+        z = p[:, 2]
+        return np.stack([self.scale[0] * p[:, 0] / z, self.scale[1] * p[:, 1] / z, 1.0 - 2.0 * self.near / z], 1)
+
+    def to_world(self, points: np.ndarray) -> np.ndarray:
+        """(N, 3) NDC points with z' < 1 -> (N, 3) world points (inverse of to_ndc)."""
+        q = np.asarray(points, np.float64)
+        z = 2.0 * self.near / (1.0 - q[:, 2])
+        p = np.stack([q[:, 0] * z / self.scale[0], q[:, 1] * z / self.scale[1], z], 1)
+        r, t = self.ref_from_world[:3, :3], self.ref_from_world[:3, 3]
+        return (p - t) @ r
+
+
+def ndc_space(cameras, bounds: np.ndarray) -> NdcSpace:
+    """The NdcSpace of a forward-facing capture: the reference camera at the mean centre, looking along the
+    mean optical axis with the mean down vector orthogonalised against it; near NDC_NEAR_FRACTION x the
+    smallest near bound; scale from the median intrinsics. bounds: (N, 2) near/far, world units."""
+    centers, axes = _centers_axes(cameras)
+    z = axes.mean(0) / np.linalg.norm(axes.mean(0))
+    y = np.stack([c.world_from_cam[:3, 1] for c in cameras]).mean(0)
+    y -= (y @ z) * z
+    y /= np.linalg.norm(y)
+    rot = np.stack([np.cross(y, z), y, z])  # rows: the reference camera's x (right), y (down), z (forward)
+    ref = np.eye(4)
+    ref[:3, :3], ref[:3, 3] = rot, -rot @ centers.mean(0)
+    near = NDC_NEAR_FRACTION * float(np.min(np.asarray(bounds)[:, 0]))
+    scale = (float(np.median([2 * c.fx / c.width for c in cameras])),
+             float(np.median([2 * c.fy / c.height for c in cameras])))
+    return NdcSpace(ref, near, scale)
+
+
+def ndc_box(space: NdcSpace, cameras) -> np.ndarray:
+    """(2, 3) NDC [min, max] box that every camera's view crosses between the near plane and infinity:
+    x', y' span the image corners' rays where they cross the near plane (z' = -1) and at infinity (their
+    slopes); z' spans [-1, 1]."""
+    corners = []
+    rot = space.ref_from_world[:3, :3]
+    for cam in cameras:
+        u = np.array([0.0, cam.width, 0.0, cam.width])
+        v = np.array([0.0, 0.0, cam.height, cam.height])
+        d = np.stack([(u - cam.cx) / cam.fx, (v - cam.cy) / cam.fy, np.ones(4)], 1) @ cam.world_from_cam[:3, :3].T
+        o = space.ref_from_world[:3, :3] @ cam.center + space.ref_from_world[:3, 3]
+        d_ref = d @ rot.T
+        slope = d_ref[:, :2] / d_ref[:, 2:3]
+        at_near = o[:2] + (space.near - o[2]) * slope
+        corners += [at_near / space.near * space.scale, slope * space.scale]
+    xy = np.concatenate(corners)
+    return np.array([[*xy.min(0), -1.0], [*xy.max(0), 1.0]])

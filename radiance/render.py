@@ -22,7 +22,8 @@ class RayOutput:
     """What a renderer returns for n_rays rays.
 
     rgb: Array3f (n_rays,) composited colour; opacity: Float (n_rays,) in [0, 1];
-    depth: Float (n_rays,) weight-summed distance along the ray (world units), not normalised by opacity;
+    depth: Float (n_rays,) weight-summed distance along the ray (world units), not normalised by opacity
+        (an NDC field: opacity x the world distance of the weight-averaged NDC distance);
     n_density, n_color: samples that reached the density lookup and the colour decoder (Python ints).
     distortion: Float (1,) mean distortion loss of the batch (t in box diagonals), when gradients are on.
     """
@@ -132,6 +133,46 @@ def march_unbounded(origins, dirs, box_min, box_max, step: float, max_inner: int
         return Samples(ray=mi.UInt32(), t=mi.Float(), outer=mi.Bool())
     ray, t, outer, _ = place(sel)
     return Samples(ray=ray, t=t, outer=outer)
+
+
+@dataclass
+class NdcRays:
+    """Rays of a batch in normalized device coordinates (frame.NdcSpace): NDC origins on the near plane
+    (z' = -1) and unit NDC directions (Array3f (n_rays,)); per ray, the NDC length ``span`` of the way
+    to infinity (z' = 1), and the world distance ``t_near`` to the near plane and rate ``dz`` (reference
+    +z per world unit along the ray) that turn an NDC distance back into a world one (world_t)."""
+
+    origins: mi.Array3f
+    dirs: mi.Array3f
+    span: mi.Float
+    t_near: mi.Float
+    dz: mi.Float
+
+
+def ndc_rays(space, origins: mi.Array3f, dirs: mi.Array3f) -> NdcRays:
+    """World rays (unit directions) -> NdcRays of ``space`` (a frame.NdcSpace). A ray is first moved along
+    itself to the near plane; rays that do not point away from the reference camera's plane
+    (reference dz <= 0) are given dz = 1e-6: they never reach the scene."""
+    rot, shift = space.ref_from_world[:3, :3], space.ref_from_world[:3, 3]
+    o = [dr.fma(origins.x, float(r[0]), dr.fma(origins.y, float(r[1]), origins.z * float(r[2]))) + float(c)
+         for r, c in zip(rot, shift)]
+    d = [dr.fma(dirs.x, float(r[0]), dr.fma(dirs.y, float(r[1]), dirs.z * float(r[2]))) for r in rot]
+    near, (sx, sy) = space.near, space.scale
+    dz = dr.maximum(d[2], 1e-6)
+    t_near = (near - o[2]) / dz
+    ox, oy = o[0] + t_near * d[0], o[1] + t_near * d[1]
+    org = mi.Array3f(sx * ox / near, sy * oy / near, -1.0)
+    step = mi.Array3f(sx * (d[0] / dz - ox / near), sy * (d[1] / dz - oy / near), 2.0)  # z' -1 -> 1 over one step
+    span = dr.norm(step)
+    return NdcRays(org, step / span, span, t_near, dz)
+
+
+def world_t(rays: NdcRays, ray: mi.UInt32, t: mi.Float, near: float) -> mi.Float:
+    """World distances along the original rays of samples at NDC distances t (Float, per sample, ``ray``
+    their ray index): the NDC fraction f = t / span of the way to infinity sits at reference depth
+    near / (1 - f), i.e. t_near + near f / (1 - f) / dz world units along the ray."""
+    f = dr.minimum(t / dr.gather(mi.Float, rays.span, ray), 1.0 - 1e-4)
+    return dr.gather(mi.Float, rays.t_near, ray) + near * f / ((1.0 - f) * dr.gather(mi.Float, rays.dz, ray))
 
 
 def ray_starts(ray: mi.UInt32, n_rays: int) -> mi.UInt32:

@@ -251,3 +251,43 @@ def test_spiral_faces_forward_and_stays_within_the_rig_and_bounds():
     assert depth == pytest.approx(want, rel=1e-6)
     spread = np.stack([c.center for c in path]) - centers.mean(0)
     assert np.abs(spread[:, 0]).max() > 0.2  # it does move: two turns across the patch
+
+
+# ---------------------------------------------------------------- normalized device coordinates
+
+def test_ndc_maps_the_near_plane_to_minus_one_and_is_linear_in_disparity():
+    cams, bounds = llff_rig()
+    space = frame.ndc_space(cams, bounds)
+    assert space.near == pytest.approx(0.75 * bounds[:, 0].min())
+    assert angle_deg(space.ref_from_world[2, :3], [0, 1, 0]) < 3  # the reference looks along the rig's +y
+    axis, origin = space.ref_from_world[2, :3], -space.ref_from_world[:3, :3].T @ space.ref_from_world[:3, 3]
+    depths = np.array([space.near, 2.0, 4.0, 9.0, 1e6])
+    q = space.to_ndc(origin + depths[:, None] * axis)
+    np.testing.assert_allclose(q[:, :2], 0.0, atol=1e-9)  # the reference axis is the NDC z' axis
+    np.testing.assert_allclose(q[:, 2], 1.0 - 2.0 * space.near / depths)  # z' = 1 - 2 near / z
+    assert q[0, 2] == pytest.approx(-1.0) and q[-1, 2] == pytest.approx(1.0, abs=1e-5)
+    rng = np.random.default_rng(0)
+    p = origin + rng.uniform(2.0, 10.0, (50, 1)) * axis + rng.uniform(-1, 1, (50, 3))
+    np.testing.assert_allclose(space.to_world(space.to_ndc(p)), p, atol=1e-9)
+
+
+def test_ndc_box_holds_everything_every_camera_sees_from_near_to_far():
+    cams, bounds = llff_rig()
+    space = frame.ndc_space(cams, bounds)
+    box = frame.ndc_box(space, cams)
+    assert box[0, 2] == -1.0 and box[1, 2] == 1.0
+    assert np.all(box[0, :2] > -1.6) and np.all(box[1, :2] < 1.6)  # photos span about [-1, 1] in x', y'
+    rng = np.random.default_rng(1)
+    for cam in cams:
+        u, v = rng.uniform(0, W, 40), rng.uniform(0, H, 40)
+        o, d = camera.pixel_rays(cam, u, v)
+        for depth in (space.near * 1.01, 3.0, 9.0, 500.0):
+            z = (d @ space.ref_from_world[2, :3])
+            start = (o - origin_of(space)) @ space.ref_from_world[2, :3]
+            p = o + ((depth - start) / z)[:, None] * d  # the ray where it crosses reference depth ``depth``
+            q = space.to_ndc(p)
+            assert np.all(q >= box[0] - 1e-6) and np.all(q <= box[1] + 1e-6)
+
+
+def origin_of(space) -> np.ndarray:
+    return -space.ref_from_world[:3, :3].T @ space.ref_from_world[:3, 3]

@@ -1,0 +1,70 @@
+"""Real-capture paths on the `room` scene (the table's objects inside walls): what each buys, same data.
+
+Two comparisons, each fitted one after the other with the same settings (grid 96, 4096-ray batches,
+--epochs E) and scored on the same held-out views:
+- 360-degree rig (hemisphere): the plain bounded grid (--outer-res 0) against the background grid over
+  contracted space (--outer-res 64, the default for photos);
+- forward-facing rig (LLFF-like): the NDC grid (--ndc on, chosen by itself for such a rig) against the
+  360-degree path on the same data (--ndc off: the world box + background grid).
+Renders the datasets if missing and prints held-out PSNR / SSIM after each epoch with the training time.
+Usage:
+
+    .venv/bin/python benchmarks/backgrounds.py [--epochs 3] [--res 100] [--views 40] [--out out/bench/backgrounds]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import shutil
+import sys
+from pathlib import Path
+
+from radiance.cli import main as radiance
+
+CASES = (("hemisphere", "bounded", ["--outer-res", "0"]), ("hemisphere", "background grid", ["--outer-res", "64"]),
+         ("forward", "ndc", ["--ndc", "on"]), ("forward", "360 path", ["--ndc", "off", "--outer-res", "64"]))
+
+
+def parse() -> argparse.Namespace:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--epochs", type=int, default=3)
+    p.add_argument("--res", type=int, default=100, help="image width and height (default 100)")
+    p.add_argument("--views", type=int, default=40, help="training views (default 40; views // 4 held out)")
+    p.add_argument("--out", default="out/bench/backgrounds", help="datasets and runs (runs replaced)")
+    return p.parse_args()
+
+
+def main() -> int:
+    args = parse()
+    out = Path(args.out)
+    rows = []
+    for rig, name, flags in CASES:
+        data = out / f"room_{rig}_{args.res}"
+        if not (data / "manifest.json").is_file():
+            if radiance(["synth", "room", str(data), "--views", str(args.views), "--res", str(args.res),
+                         "--rig", rig]):
+                return 1
+        run = out / "runs" / f"{rig}_{name.replace(' ', '_')}"
+        shutil.rmtree(run, ignore_errors=True)
+        if radiance(["fit", str(data), "--out", str(run), "--epochs", str(args.epochs), "--grid-res", "96",
+                     "--batch-rays", "4096", "--no-progress", *flags]):
+            return 1
+        metrics = json.loads((run / "metrics.json").read_text())
+        rows.append((rig, name, " ".join(flags), metrics))
+    print(f"\nroom, {args.res}x{args.res}, {args.views} training views, grid 96, 4096-ray batches")
+    print(f"{'rig':11s} {'path':16s} {'flags':26s} " + " ".join(f"{'epoch ' + str(e):>14s}" for e in
+                                                              range(1, args.epochs + 1)))
+    for rig, name, flags, metrics in rows:
+        cells = " ".join(f"{m['psnr']:6.2f} dB {m['elapsed_s']:4.0f}s" for m in metrics)
+        print(f"{rig:11s} {name:16s} {flags:26s} {cells}")
+    for rig in ("hemisphere", "forward"):
+        a, b = [r for r in rows if r[0] == rig]
+        print(f"{rig}: {a[1]} {a[3][-1]['psnr']:.2f} dB, {b[1]} {b[3][-1]['psnr']:.2f} dB "
+              f"({b[3][-1]['psnr'] - a[3][-1]['psnr']:+.2f} dB for {b[1]}), SSIM {a[3][-1]['ssim']:.4f} / "
+              f"{b[3][-1]['ssim']:.4f}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
