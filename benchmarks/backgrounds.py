@@ -6,7 +6,9 @@ Two comparisons, each fitted one after the other with the same settings (grid 96
   contracted space (--outer-res 64, the default for photos);
 - forward-facing rig (LLFF-like): the NDC grid (--ndc on, chosen by itself for such a rig) against the
   360-degree path on the same data (--ndc off: the world box + background grid).
-Renders the datasets if missing and prints held-out PSNR / SSIM after each epoch with the training time.
+Renders the datasets if missing and prints held-out PSNR / SSIM after each epoch with the training time,
+and for the 360-degree runs the floaters: the mean opacity that the box alone (its background grid
+switched off) gives held-out pixels whose true surface lies beyond the box (0 = a clean box).
 Usage:
 
     .venv/bin/python benchmarks/backgrounds.py [--epochs 3] [--res 100] [--views 40] [--out out/bench/backgrounds]
@@ -35,6 +37,39 @@ def parse() -> argparse.Namespace:
     return p.parse_args()
 
 
+def box_floaters(run: Path) -> float:
+    """Mean box-only opacity over held-out pixels whose rays cross the box and whose true surface (the
+    dataset's depth/<name>.exr) lies beyond the box's far side."""
+    import numpy as np
+    import OpenEXR
+
+    from radiance import backend
+    backend.use_variant("cpu")
+    from radiance import fit as fitting
+    from radiance.camera import pixel_rays
+    from radiance.render import render_image
+
+    cfg, ds = fitting.load_run(run)
+    field, _, background = fitting.restore_run(run, cfg, ds, fitting.latest_epoch(run))
+    field.outer = False  # the box alone: march() instead of march_unbounded()
+    lo, hi = field.box_min, field.box_max
+    covered = []
+    for i in ds.test:
+        cam = ds.cameras[i]
+        opacity = render_image(field, cam, background, cfg.render.chunk_rays)[2].reshape(-1)
+        with OpenEXR.File(str(Path(cfg.data) / "depth" / f"{Path(ds.names[i]).stem}.exr")) as f:
+            z_true = np.asarray(f.channels()["Y"].pixels).reshape(-1)
+        v, u = np.mgrid[0:cam.height, 0:cam.width] + 0.5
+        o, d = pixel_rays(cam, u.reshape(-1), v.reshape(-1))
+        with np.errstate(divide="ignore", invalid="ignore"):
+            t = np.stack([(lo - o) / d, (hi - o) / d])
+        t_in, t_out = np.nanmax(np.min(t, 0), 1), np.nanmin(np.max(t, 0), 1)
+        t_true = z_true / (d @ cam.world_from_cam[:3, 2])  # z-depth -> distance along the unit ray
+        beyond = (t_in < t_out) & (t_true > t_out * 1.01)
+        covered.append(opacity[beyond])
+    return float(np.mean(np.concatenate(covered)))
+
+
 def main() -> int:
     args = parse()
     out = Path(args.out)
@@ -51,13 +86,14 @@ def main() -> int:
                      "--batch-rays", "4096", "--no-progress", *flags]):
             return 1
         metrics = json.loads((run / "metrics.json").read_text())
-        rows.append((rig, name, " ".join(flags), metrics))
+        rows.append((rig, name, " ".join(flags), metrics, box_floaters(run) if rig == "hemisphere" else None))
     print(f"\nroom, {args.res}x{args.res}, {args.views} training views, grid 96, 4096-ray batches")
     print(f"{'rig':11s} {'path':16s} {'flags':26s} " + " ".join(f"{'epoch ' + str(e):>14s}" for e in
                                                               range(1, args.epochs + 1)))
-    for rig, name, flags, metrics in rows:
+    for rig, name, flags, metrics, floaters in rows:
         cells = " ".join(f"{m['psnr']:6.2f} dB {m['elapsed_s']:4.0f}s" for m in metrics)
-        print(f"{rig:11s} {name:16s} {flags:26s} {cells}")
+        extra = "" if floaters is None else f"  box opacity over the background {floaters:.3f}"
+        print(f"{rig:11s} {name:16s} {flags:26s} {cells}{extra}")
     for rig in ("hemisphere", "forward"):
         a, b = [r for r in rows if r[0] == rig]
         print(f"{rig}: {a[1]} {a[3][-1]['psnr']:.2f} dB, {b[1]} {b[3][-1]['psnr']:.2f} dB "

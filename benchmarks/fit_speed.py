@@ -25,6 +25,9 @@ def parse() -> argparse.Namespace:
     p.add_argument("--scene", default="table")
     p.add_argument("--epochs", type=int, default=20)
     p.add_argument("--preset", default="default", choices=["default", "tiny"])
+    p.add_argument("--grid-res", type=int, default=160,
+                   help="final grid (default 160, what the README's figures used; 0: the fit's own choice, "
+                        "one voxel per pixel footprint, 147 here)")
     return p.parse_args()
 
 
@@ -38,8 +41,9 @@ def main() -> int:
         print(f"synth: {time.perf_counter() - t0:.1f} s for 125 views at 200x200")
     shutil.rmtree(run, ignore_errors=True)
     t0 = time.perf_counter()
+    grid = ["--grid-res", str(args.grid_res)] if args.grid_res > 0 and args.preset == "default" else []
     if radiance(["fit", str(data), "--out", str(run), "--epochs", str(args.epochs), "--preset", args.preset,
-                 "--no-progress"]):
+                 "--no-progress", *grid]):
         return 1
     wall = time.perf_counter() - t0
     from radiance.fit import read_metrics

@@ -115,7 +115,8 @@ def _add_fit(sub):
     p.add_argument("--downscale", type=positive, help="train on images reduced N times by area averaging")
     p.add_argument("--holdout-every", type=positive, help="hold out every Nth image (overrides the format's split)")
     p.add_argument("--batch-rays", type=positive, help="rays per step")
-    p.add_argument("--grid-res", type=positive, help="final voxels along the box's longest axis")
+    p.add_argument("--grid-res", type=positive, help="final voxels along the box's longest axis (default: one "
+                                                      "voxel per pixel footprint at the object, at most 160)")
     p.add_argument("--background", choices=["auto", "white", "black", "learned"])
     p.add_argument("--tv", type=float, help="total-variation weight on the density grid (sparse captures)")
     p.add_argument("--exposure", action="store_true", default=None,
@@ -304,7 +305,7 @@ def _cmd_demo(args) -> int:
     if (manifest.get("scene"), manifest.get("width"), len(manifest.get("train", []))) != (args.scene, args.res,
                                                                                            args.views):
         steps.append(["synth", args.scene, str(data), "--views", str(args.views), "--res", str(args.res)])
-    # A 100-pixel dataset needs neither the default 160^3 grid nor its 16k-ray batches: more, smaller steps.
+    # The demo pins its grid (96, start 38) and takes 4k-ray batches: more, smaller steps for 100-pixel photos.
     shutil.rmtree(run, ignore_errors=True)  # the demo always fits afresh
     steps.append(["fit", str(data), "--out", str(run), "--epochs", str(args.epochs), "--grid-res", "96",
                   "--batch-rays", "4096"])

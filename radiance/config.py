@@ -11,12 +11,18 @@ from pathlib import Path
 from radiance.errors import InputError
 
 
+AUTO_GRID_RES_MAX = 160  # 160^3 with 12 features and Adam's moments: 2.9 GiB peak on the 200-pixel table
+AUTO_START_FRACTION = 0.4  # 64 of 160, the fixed start that the table benchmarks were measured with
+
+
 @dataclass
 class FieldConfig:
     """Voxel grid + MLP decoder (DVGO-style).
 
-    grid_res: voxels along the box's longest axis at the end of training (cubic voxels).
-    grid_res_start: the same at the start; the grid doubles in steps up to grid_res (coarse to fine).
+    grid_res: voxels along the box's longest axis at the end of training (cubic voxels); 0: one voxel per
+        pixel footprint at the object, at most AUTO_GRID_RES_MAX (resolved when the fit starts and saved).
+    grid_res_start: the same at the start (0: AUTO_START_FRACTION x grid_res); the grid grows in steps up
+        to grid_res (coarse to fine).
     features: channels of the feature grid; hidden/layers: width and count of the decoder's hidden layers.
     view_freqs: positional-encoding frequencies of the viewing direction fed to the decoder.
     alpha_init: opacity of one first-resolution march step in an untrained grid (sets the softplus shift;
@@ -29,8 +35,8 @@ class FieldConfig:
         forward-facing capture with near/far bounds. The NeRF baseline always uses its world box.
     """
 
-    grid_res: int = 160
-    grid_res_start: int = 64
+    grid_res: int = 0
+    grid_res_start: int = 0
     features: int = 12
     hidden: int = 32
     layers: int = 2

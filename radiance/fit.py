@@ -28,7 +28,7 @@ from drjit.opt import Adam
 from tqdm import tqdm
 
 from radiance import frame
-from radiance.config import RunConfig
+from radiance.config import AUTO_GRID_RES_MAX, AUTO_START_FRACTION, RunConfig
 from radiance.dataset import Dataset
 from radiance.errors import InputError
 from radiance.evaluate import psnr, ssim
@@ -220,24 +220,58 @@ def uses_ndc(cfg: RunConfig, dataset: Dataset) -> bool:
     return choice == "on"
 
 
+def grid_box(cfg: RunConfig, dataset: Dataset):
+    """(box_min (3,), box_max (3,), NdcSpace or None) of the voxel grid: the scene box (world), or for an NDC
+    grid (uses_ndc) the NDC box of the photos' views."""
+    if not uses_ndc(cfg, dataset):
+        return (*scene_box(dataset), None)
+    space = frame.ndc_space(dataset.cameras, dataset.bounds)
+    box = frame.ndc_box(space, dataset.cameras)
+    return box[0], box[1], space
+
+
+def auto_grid_res(dataset: Dataset, box_min, box_max, space) -> int:
+    """Voxels along the grid box's longest side so that one voxel spans one pixel footprint at the object
+    (the median camera distance to the box centre over fx; for an NDC box, 2 / width: a pixel's NDC size),
+    at most AUTO_GRID_RES_MAX and at least 16. Finer voxels than pixels only add unconstrained cells."""
+    extent = float(np.max(np.asarray(box_max) - np.asarray(box_min)))
+    if space is not None:
+        footprint = 2.0 / float(np.median([c.width for c in dataset.cameras]))
+    else:
+        centre = 0.5 * (np.asarray(box_min) + np.asarray(box_max))
+        footprint = float(np.median([np.linalg.norm(c.center - centre) / c.fx for c in dataset.cameras]))
+    return int(np.clip(round(extent / footprint), 16, AUTO_GRID_RES_MAX))
+
+
+def resolve_config(cfg: RunConfig, dataset: Dataset) -> RunConfig:
+    """cfg with its automatic grid resolutions (0) replaced by numbers for this dataset (auto_grid_res;
+    the start AUTO_START_FRACTION of the end), so the saved config repeats the run."""
+    f = cfg.field
+    if cfg.model != "grid" or (f.grid_res and f.grid_res_start):
+        return cfg
+    res = f.grid_res or auto_grid_res(dataset, *grid_box(cfg, dataset))
+    start = f.grid_res_start or max(8, round(AUTO_START_FRACTION * res))
+    return replace(cfg, field=replace(f, grid_res=res, grid_res_start=start))
+
+
 def make_field(cfg: RunConfig, dataset: Dataset) -> Field:
     """The model cfg.model names, over the dataset's scene box (see scene_box), or for a grid in normalized
     device coordinates (uses_ndc) over the NDC box of the photos' views, with no background grid."""
     if cfg.model not in MODELS:
         raise InputError(f"unknown model {cfg.model!r}; use one of {', '.join(MODELS)}")
-    box_min, box_max = scene_box(dataset)
     if cfg.model == "nerf":
         try:
-            return MlpField(cfg.nerf, box_min, box_max, seed=cfg.fit.seed)
+            return MlpField(cfg.nerf, *scene_box(dataset), seed=cfg.fit.seed)
         except ValueError as exc:
             raise InputError(f"bad NeRF settings: {exc}") from None
+    cfg = resolve_config(cfg, dataset)
+    box_min, box_max, space = grid_box(cfg, dataset)
     near = 0.5 * float(np.min(dataset.bounds[:, 0])) if dataset.bounds is not None else 0.0
-    space, outer_res = None, outer_resolution(cfg, dataset)
-    if uses_ndc(cfg, dataset):
+    outer_res = outer_resolution(cfg, dataset)
+    if space is not None:
         if cfg.field.outer_res > 0:
             raise InputError("--outer-res needs a world-box fit: an NDC grid already reaches infinity (or --ndc off)")
-        space, outer_res = frame.ndc_space(dataset.cameras, dataset.bounds), 0
-        box_min, box_max = frame.ndc_box(space, dataset.cameras)
+        outer_res = 0
     return VoxelField(replace(cfg.field, outer_res=outer_res), box_min, box_max, seed=cfg.fit.seed,
                       step_ratio=cfg.fit.step_ratio, weight_threshold=cfg.fit.weight_threshold,
                       distortion_weight=cfg.fit.distortion_weight, outer_near=near, ndc=space)
@@ -438,6 +472,7 @@ def fit(dataset: Dataset, cfg: RunConfig, run_dir: Path, resume: bool = False, p
     run_dir = Path(run_dir)
     if len(dataset.train) == 0:
         raise InputError(f"{dataset.root}: no training views")
+    cfg = resolve_config(cfg, dataset)
     field = make_field(cfg, dataset)
     grid = cfg.model == "grid"
     background = resolve_background(cfg, dataset)

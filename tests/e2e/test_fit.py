@@ -175,3 +175,16 @@ def test_course_scripts_wrap_the_cli(run):
     assert done.returncode == 0 and "renders written to" in done.stdout
     done = subprocess.run([sys.executable, str(root / "scripts" / "fit.py")], capture_output=True, text=True)
     assert done.returncode == 2 and len(done.stderr.strip().splitlines()) == 1
+
+
+def test_default_grid_follows_the_pixel_footprint_and_is_saved(data, tmp_path):
+    out = tmp_path / "auto"
+    assert main(["fit", str(data), "--out", str(out), "--epochs", "1", "--batch-rays", "1024", "--no-progress"]) == 0
+    field = json.loads((out / "config.json").read_text())["field"]
+    ds = load_dataset(data)
+    centre = ds.bbox.mean(axis=0)
+    footprint = np.median([np.linalg.norm(c.center - centre) / c.fx for c in ds.cameras])  # world units per pixel
+    expected = round(float((ds.bbox[1] - ds.bbox[0]).max()) / footprint)
+    assert 16 <= expected < 64  # 32-pixel photos: far coarser than the 160 cap
+    assert field["grid_res"] == expected and field["grid_res_start"] == round(0.4 * expected)
+    assert json.loads((out / "metrics.json").read_text())[-1]["grid_res"] == expected

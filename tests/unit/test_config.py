@@ -1,6 +1,6 @@
 """RunConfig: JSON round trip and presets."""
 
-from radiance.config import RunConfig
+from radiance.config import AUTO_GRID_RES_MAX, RunConfig
 
 
 def test_json_round_trip_keeps_every_setting():
@@ -12,4 +12,5 @@ def test_json_round_trip_keeps_every_setting():
 
 
 def test_presets_differ_in_size():
-    assert RunConfig.tiny().field.grid_res < RunConfig.default().field.grid_res
+    assert RunConfig.default().field.grid_res == 0  # automatic: from the photos' pixel footprint (fit.auto_grid_res)
+    assert 0 < RunConfig.tiny().field.grid_res < AUTO_GRID_RES_MAX

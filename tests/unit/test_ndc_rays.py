@@ -64,3 +64,22 @@ def test_ndc_field_renders_world_depth_of_a_wall():
     ref_depth = (hit - (-space.ref_from_world[:3, :3].T @ space.ref_from_world[:3, 3])) @ space.ref_from_world[2, :3]
     np.testing.assert_allclose(ref_depth, z_wall, rtol=0.03)
     assert np.linalg.norm(field.center - (-space.ref_from_world[:3, :3].T @ space.ref_from_world[:3, 3])) > 1.0
+
+
+def test_auto_grid_puts_one_voxel_on_one_pixel_footprint():
+    from types import SimpleNamespace
+
+    from radiance.fit import auto_grid_res
+
+    box = np.array([[-1.0, -1.0, -0.5], [1.0, 1.0, 0.5]])
+    cams = [Camera(camera.look_at(4.0 * np.array([np.cos(a), np.sin(a), 0.0]), [0, 0, 0]), 100.0, 100.0, 40.0,
+                   30.0, 80, 60) for a in np.linspace(0, 6, 8)]
+    photos = SimpleNamespace(cameras=cams)
+    assert auto_grid_res(photos, box[0], box[1], None) == 50  # side 2 / (4 units / 100 px)
+    far = SimpleNamespace(cameras=[Camera(c.world_from_cam, 1000.0, 1000.0, 40.0, 30.0, 80, 60) for c in cams])
+    assert auto_grid_res(far, box[0], box[1], None) == 160  # capped
+    fw, bounds = rig()
+    space = frame.ndc_space(fw, bounds)
+    nbox = frame.ndc_box(space, fw)
+    # NDC: a pixel spans 2 / W = 1 / 40 in x'; the box's longest side in those units
+    assert auto_grid_res(SimpleNamespace(cameras=fw), nbox[0], nbox[1], space) == round((nbox[1] - nbox[0]).max() * 40)
