@@ -167,15 +167,17 @@ def test_too_few_registered_stops_and_names_failures(tmp_path):
 
 
 def test_separate_models_keep_the_largest_and_name_the_rest(tmp_path):
-    # 24 frames of the walk plus 12 renders of another scene (the upper orbit ring of `radiance synth
+    # 30 frames of the walk plus 12 renders of another scene (the upper orbit ring of `radiance synth
     # table`, cropped to the same portrait size): two unconnected models; the walk is the larger one.
+    # The run needs 60% of the 42 (26) placed: with 24 frames the margin was two, and a fresh clone once
+    # placed 21 of them (frames 21-23 left out).
     from radiance import backend
 
     backend.use_variant("cpu")
     from radiance import synth
 
     photos = tmp_path / "photos"
-    main = small_beer(photos, range(24), size=(270, 480), prefix="a_")
+    main = small_beer(photos, range(30), size=(270, 480), prefix="a_")
     synth.synthesize("table", str(tmp_path / "synth"), views=24, test_views=0, res=480, spp=4, rig="orbit")
     other = []
     for p in sorted((tmp_path / "synth" / "images").glob("*.png"))[1::2]:
@@ -183,7 +185,7 @@ def test_separate_models_keep_the_largest_and_name_the_rest(tmp_path):
             im.convert("RGB").crop((105, 0, 375, 480)).save(photos / f"b_{p.stem}.jpg", quality=92)
         other.append(f"b_{p.stem}.jpg")
     r = colmap.run_poses(photos, tmp_path / "scene", colmap.PosesOptions(matcher="sequential"))
-    assert set(r.names) <= set(main) and len(r.names) >= 22
+    assert set(r.names) <= set(main) and len(r.names) >= 26
     assert len(r.other_models) == 1 and set(r.other_models[0]) <= set(other) and len(r.other_models[0]) >= 3
     assert set(r.unregistered) == set(main + other) - set(r.names)
     summary = colmap.format_summary(r)
