@@ -46,8 +46,7 @@ def box_floaters(run: Path) -> float:
     from radiance import backend
     backend.use_variant("cpu")
     from radiance import fit as fitting
-    from radiance.camera import pixel_rays
-    from radiance.render import render_image
+    from radiance.render import camera_rays, render_image
 
     cfg, ds = fitting.load_run(run)
     field, _, background = fitting.restore_run(run, cfg, ds, fitting.latest_epoch(run))
@@ -59,8 +58,7 @@ def box_floaters(run: Path) -> float:
         opacity = render_image(field, cam, background, cfg.render.chunk_rays)[2].reshape(-1)
         with OpenEXR.File(str(Path(cfg.data) / "depth" / f"{Path(ds.names[i]).stem}.exr")) as f:
             z_true = np.asarray(f.channels()["Y"].pixels).reshape(-1)
-        v, u = np.mgrid[0:cam.height, 0:cam.width] + 0.5
-        o, d = pixel_rays(cam, u.reshape(-1), v.reshape(-1))
+        o, d = (a.astype(np.float64) for a in camera_rays(cam))
         with np.errstate(divide="ignore", invalid="ignore"):
             t = np.stack([(lo - o) / d, (hi - o) / d])
         t_in, t_out = np.nanmax(np.min(t, 0), 1), np.nanmin(np.max(t, 0), 1)

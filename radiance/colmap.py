@@ -533,7 +533,7 @@ def _write_outputs(scene: Path, model: SparseModel, rows: np.ndarray) -> None:
             for f in DOWNSCALES:
                 im.resize((im.width // f, im.height // f), PIL.Image.LANCZOS).save(
                     scene / f"images_{f}" / (Path(name).stem + ".png"), compress_level=3)
-    np.save(scene / "poses_bounds.npy", rows)
+    np.save(scene / "poses_bounds.npy", rows, allow_pickle=False)
     from radiance.camera import to_transforms
 
     meta = to_transforms(model.cameras, [f"images/{n}" for n in model.names])

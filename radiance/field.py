@@ -252,7 +252,7 @@ class VoxelField:
         if self.ndc is not None:  # the mean NDC distance, in world units (a mean of world t would let the
             # faint samples near infinity dominate)
             mean_t = depth / dr.maximum(opacity, 1e-6)
-            depth = opacity * world_t(nd, dr.arange(mi.UInt32, n_rays), mean_t, self.ndc.near)
+            depth = opacity * world_t(nd, mean_t, self.ndc.near)
         # Only samples that contribute get the MLP (the costly part): compact them.
         sel = dr.compress(dr.detach(w) > self.weight_threshold)
         n_color = dr.width(sel)

@@ -30,7 +30,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from radiance.camera import Camera, look_at
+from radiance.camera import Camera, look_at, pixel_rays
 
 FORWARD_MAX_ANGLE_DEG = 40.0  # a 360 capture's axes span 180 degrees; the synth forward rig's 0
 FORWARD_MAX_SPREAD = 0.3  # camera spread / scene depth: synth's forward rig ~0.08, a 60-degree arc ~0.4
@@ -423,10 +423,8 @@ def ndc_box(space: NdcSpace, cameras) -> np.ndarray:
     corners = []
     rot = space.ref_from_world[:3, :3]
     for cam in cameras:
-        u = np.array([0.0, cam.width, 0.0, cam.width])
-        v = np.array([0.0, 0.0, cam.height, cam.height])
-        d = np.stack([(u - cam.cx) / cam.fx, (v - cam.cy) / cam.fy, np.ones(4)], 1) @ cam.world_from_cam[:3, :3].T
-        o = space.ref_from_world[:3, :3] @ cam.center + space.ref_from_world[:3, 3]
+        _, d = pixel_rays(cam, np.array([0.0, cam.width, 0.0, cam.width]), np.array([0.0, 0.0, cam.height, cam.height]))
+        o = rot @ cam.center + space.ref_from_world[:3, 3]
         d_ref = d @ rot.T
         slope = d_ref[:, :2] / d_ref[:, 2:3]
         at_near = o[:2] + (space.near - o[2]) * slope

@@ -167,12 +167,12 @@ def ndc_rays(space, origins: mi.Array3f, dirs: mi.Array3f) -> NdcRays:
     return NdcRays(org, step / span, span, t_near, dz)
 
 
-def world_t(rays: NdcRays, ray: mi.UInt32, t: mi.Float, near: float) -> mi.Float:
-    """World distances along the original rays of samples at NDC distances t (Float, per sample, ``ray``
-    their ray index): the NDC fraction f = t / span of the way to infinity sits at reference depth
-    near / (1 - f), i.e. t_near + near f / (1 - f) / dz world units along the ray."""
-    f = dr.minimum(t / dr.gather(mi.Float, rays.span, ray), 1.0 - 1e-4)
-    return dr.gather(mi.Float, rays.t_near, ray) + near * f / ((1.0 - f) * dr.gather(mi.Float, rays.dz, ray))
+def world_t(rays: NdcRays, t: mi.Float, near: float) -> mi.Float:
+    """World distances along the original rays of points at NDC distances t (Float (n_rays,), one per ray):
+    the NDC fraction f = t / span of the way to infinity sits at reference depth near / (1 - f), i.e.
+    t_near + near f / (1 - f) / dz world units along the ray."""
+    f = dr.minimum(t / rays.span, 1.0 - 1e-4)
+    return rays.t_near + near * f / ((1.0 - f) * rays.dz)
 
 
 def ray_starts(ray: mi.UInt32, n_rays: int) -> mi.UInt32:

@@ -190,7 +190,7 @@ def write_metadata(root: Path, spec, views: dict[str, Camera], bounds: dict[str,
     """poses_bounds.npy, transforms*.json and manifest.json for ``views`` (name -> Camera)."""
     names = sorted(views)
     rows = [camera.to_llff_row(views[n], *bounds[n]) for n in names]
-    np.save(root / "poses_bounds.npy", np.asarray(rows, dtype=np.float64))
+    np.save(root / "poses_bounds.npy", np.asarray(rows, dtype=np.float64), allow_pickle=False)
     write_json(root / "transforms.json", camera.to_transforms([views[n] for n in names],
                                                               [f"images/{n}.png" for n in names]))
     split = {s: [n for n in names if n.startswith(s + "_")] for s in SPLITS}

@@ -26,17 +26,16 @@ def test_ndc_rays_are_the_world_rays_in_ndc():
     space = frame.ndc_space(cams, bounds)
     rng = np.random.default_rng(1)
     o, d = camera.pixel_rays(cams[3], rng.uniform(0, 80, 64), rng.uniform(0, 60, 64))
+    o, d = np.repeat(o, 5, axis=0), np.repeat(d, 5, axis=0)  # each ray five times, a point at another depth each
     nd = ndc_rays(space, *to_rays(o, d))
     org, dirs = np.asarray(nd.origins).T, np.asarray(nd.dirs).T
     np.testing.assert_allclose(np.linalg.norm(dirs, axis=1), 1.0, atol=1e-5)
     np.testing.assert_allclose(org[:, 2], -1.0, atol=1e-6)  # every ray starts on the near plane
-    span = np.asarray(nd.span)
-    ray = mi.UInt32(np.repeat(np.arange(64), 5).astype(np.uint32))
     frac = np.tile([0.0, 0.2, 0.5, 0.8, 0.95], 64)
-    s = frac * np.repeat(span, 5)
-    t = np.asarray(world_t(nd, ray, mi.Float(s.astype(np.float32)), space.near))
-    world = o[np.repeat(np.arange(64), 5)] + t[:, None] * d[np.repeat(np.arange(64), 5)]
-    ndc_points = org[np.repeat(np.arange(64), 5)] + s[:, None] * dirs[np.repeat(np.arange(64), 5)]
+    s = frac * np.asarray(nd.span)
+    t = np.asarray(world_t(nd, mi.Float(s.astype(np.float32)), space.near))
+    world = o + t[:, None] * d
+    ndc_points = org + s[:, None] * dirs
     # the NDC point at distance s and the world point at world_t(s) are one point
     np.testing.assert_allclose(space.to_ndc(world), ndc_points, atol=2e-3)
     np.testing.assert_allclose(ndc_points[frac == 0.95][:, 2], 0.9, atol=1e-4)  # z' = -1 + 2 s / span
