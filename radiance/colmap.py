@@ -439,8 +439,10 @@ def run_poses(photos_dir, scene, opts: PosesOptions = PosesOptions()) -> PosesRe
         _timed(times, "write", lambda: _write_outputs(scene, model, rows))
         stages.mark("write", key, {})
     registered = set(model.names)
+    # COLMAP may register a photo in more than one model: a separate model names only what the kept one lacks
+    others = [tuple(n for n in m["names"] if n not in registered) for m in models[1:]]
     return PosesResult(scene, len(photos) + len(skipped), tuple(ignored), tuple(skipped), tuple(model.names),
-                       tuple(n for n in names if n not in registered), tuple(tuple(m["names"]) for m in models[1:]),
+                       tuple(n for n in names if n not in registered), tuple(o for o in others if o),
                        matched["matcher"], int(len(model.points)), float(best["reproj"]), rows[:, 15:17].copy(),
                        consecutive_rotation_jumps(model.cameras), tuple(times), in_place,
                        float(matched.get("sequence_fraction", 0.0)), tuple(mapped.get("dropped", ())))

@@ -186,10 +186,16 @@ def test_separate_models_keep_the_largest_and_name_the_rest(tmp_path):
         other.append(f"b_{p.stem}.jpg")
     r = colmap.run_poses(photos, tmp_path / "scene", colmap.PosesOptions(matcher="sequential"))
     assert set(r.names) <= set(main) and len(r.names) >= 26
-    assert len(r.other_models) == 1 and set(r.other_models[0]) <= set(other) and len(r.other_models[0]) >= 3
+    # COLMAP may also split the walk (CI once got a second walk model sharing frames with the first): every
+    # separate model names only photos the kept one lacks, and the other scene forms one model of its own
+    assert all(not set(m) & set(r.names) for m in r.other_models)
+    with_other = [k for k, m in enumerate(r.other_models) if set(m) & set(other)]
+    assert len(with_other) == 1
+    k = with_other[0]
+    assert set(r.other_models[k]) <= set(other) and len(r.other_models[k]) >= 3
     assert set(r.unregistered) == set(main + other) - set(r.names)
     summary = colmap.format_summary(r)
-    assert "separate model 1" in summary and r.other_models[0][0] in summary
+    assert f"separate model {k + 1}" in summary and r.other_models[k][0] in summary
     assert sorted(p.name for p in (tmp_path / "scene" / "images").iterdir()) == list(r.names)
 
 
