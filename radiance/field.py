@@ -267,9 +267,19 @@ class VoxelField:
         rgb = rgb + (1.0 - opacity) * background
         spread = None
         if self.distortion_weight > 0 and dr.grad_enabled(w):
-            spread = distortion(s.ray, s.t / diag, w, step / diag, n_rays)
+            spread = self._distortion(s, w, step, diag, n_rays)
         return RayOutput(rgb=rgb, opacity=opacity, depth=depth, n_density=n_density, n_color=n_color,
                          distortion=spread)
+
+    def _distortion(self, s, w: mi.Float, step: float, diag: float, n_rays: int) -> mi.Float:
+        """Distortion loss on a normalised distance: t / diag in the box alone; with the background grid
+        mip-NeRF 360's s = 1 - outer_near / t (0 at outer_near, 1 at infinity), where each background sample
+        spans 1 / outer_samples (they are evenly spaced in disparity) and a box sample step * ds/dt."""
+        if not self.outer:
+            return distortion(s.ray, s.t / diag, w, step / diag, n_rays)
+        t = dr.maximum(s.t, 1e-3 * self.outer_near)
+        interval = dr.select(s.outer, 1.0 / self.cfg.outer_samples, step * self.outer_near / dr.square(t))
+        return distortion(s.ray, 1.0 - self.outer_near / t, w, interval, n_rays)
 
     def tv_loss(self, params) -> mi.Float:
         """Mean squared difference between neighbouring cells of the density grid (total variation)."""

@@ -199,10 +199,11 @@ def composite_weights(ray: mi.UInt32, tau: mi.Float, n_rays: int) -> mi.Float:
     return dr.exp(-sum_before(tau, ray_starts(ray, n_rays))) * (1.0 - dr.exp(-tau))
 
 
-def distortion(ray: mi.UInt32, t: mi.Float, w: mi.Float, step: float, n_rays: int) -> mi.Float:
-    """Mean over rays of mip-NeRF 360's distortion loss, in the units of ``t``.
+def distortion(ray: mi.UInt32, t: mi.Float, w: mi.Float, step, n_rays: int) -> mi.Float:
+    """Mean over rays of mip-NeRF 360's distortion loss, in the units of ``t``; ``step``: each sample's
+    interval length, one float or a Float per sample.
 
-    sum_ij w_i w_j |t_i - t_j| + 1/3 sum_i w_i^2 step, in O(n) with prefix sums (samples sorted by t
+    sum_ij w_i w_j |t_i - t_j| + 1/3 sum_i w_i^2 step_i, in O(n) with prefix sums (samples sorted by t
     within each ray): the double sum is 2 sum_i w_i (t_i W_i - U_i), W and U the sums of w and w t
     over the earlier samples. Small when each ray's weight sits in one short interval (a surface).
     """

@@ -58,3 +58,10 @@ def test_distortion_matches_the_double_sum():
     got = distortion(ray, mi.Float(np.concatenate(t).astype(np.float32)),
                      mi.Float(np.concatenate(w).astype(np.float32)), step, 3)
     assert float(got[0]) == pytest.approx(expected, rel=1e-5)
+    steps = [rng.uniform(0.01, 0.1, c) for c in counts]  # per-sample intervals (the background grid's case)
+    expected = sum((wi[:, None] * wi[None] * np.abs(ti[:, None] - ti[None])).sum() + (wi**2 * si).sum() / 3
+                   for ti, wi, si in zip(t, w, steps)) / len(counts)
+    got = distortion(ray, mi.Float(np.concatenate(t).astype(np.float32)),
+                     mi.Float(np.concatenate(w).astype(np.float32)),
+                     mi.Float(np.concatenate(steps).astype(np.float32)), 3)
+    assert float(got[0]) == pytest.approx(expected, rel=1e-5)

@@ -62,3 +62,20 @@ def test_last_background_sample_stays_finite_for_any_jitter():
     field = VoxelField(FieldConfig(grid_res=8, grid_res_start=8, features=2, hidden=8, outer_res=8), [-1] * 3, [1] * 3)
     p = mi.Point3f(o[0]) + mi.Point3f(d[0]) * s.t
     assert np.all(np.isfinite(np.asarray(s.t))) and np.all(np.isfinite(np.asarray(field.outer_unit(p))))
+
+
+def test_distortion_with_a_background_grid_uses_normalised_disparity():
+    # one ray, half its weight on a box sample at t = 3 and half on a background sample at t = 1000:
+    # in s = 1 - t_near / t the two are 0.33 apart (t / diag would put them ~290 box diagonals apart)
+    from radiance.render import Samples
+
+    cfg = FieldConfig(grid_res=8, grid_res_start=8, features=2, hidden=8, outer_res=8, outer_samples=32)
+    field = VoxelField(cfg, [0, 0, 0], [2, 2, 2], outer_near=1.0)
+    s = Samples(ray=mi.UInt32([0, 0]), t=mi.Float([3.0, 1000.0]), outer=mi.Bool([False, True]))
+    got = float(field._distortion(s, mi.Float([0.5, 0.5]), 0.1, float(np.sqrt(12)), 1)[0])
+    s_box, s_far = 1 - 1 / 3.0, 1 - 1 / 1000.0
+    expected = 2 * 0.25 * (s_far - s_box) + 0.25 * (0.1 / 9.0 + 1 / 32) / 3
+    assert abs(got - expected) < 1e-5 * expected
+    field.outer = False  # the box alone keeps t / diag
+    box_only = float(field._distortion(s, mi.Float([0.5, 0.5]), 0.1, float(np.sqrt(12)), 1)[0])
+    assert box_only > 100
