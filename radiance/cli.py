@@ -127,7 +127,8 @@ def _add_fit(sub):
     p.add_argument("--outer-res", type=int, metavar="N",
                    help="background grid (cells per axis) for what lies outside the box: floor, walls, room; "
                         "0 = none (default: 64 for photos, 0 for renders with a known background)")
-    p.add_argument("--distortion", type=float, help="distortion-loss weight (mip-NeRF 360; concentrates weights)")
+    p.add_argument("--distortion", type=float, help="distortion-loss weight (mip-NeRF 360; concentrates weights); default "
+                   "0.01 with a background grid, else 0")
     p.add_argument("--ndc", choices=["auto", "on", "off"],
                    help="model the scene in normalized device coordinates, samples linear in disparity out to "
                         "infinity (forward-facing captures, as LLFF); auto: on when every camera looks one way")

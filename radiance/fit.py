@@ -28,7 +28,7 @@ from drjit.opt import Adam
 from tqdm import tqdm
 
 from radiance import frame
-from radiance.config import AUTO_GRID_RES_MAX, AUTO_START_FRACTION, RunConfig
+from radiance.config import AUTO_DISTORTION, AUTO_GRID_RES_MAX, AUTO_START_FRACTION, RunConfig
 from radiance.dataset import Dataset
 from radiance.errors import InputError
 from radiance.evaluate import psnr, ssim
@@ -244,14 +244,18 @@ def auto_grid_res(dataset: Dataset, box_min, box_max, space) -> int:
 
 
 def resolve_config(cfg: RunConfig, dataset: Dataset) -> RunConfig:
-    """cfg with its automatic grid resolutions (0) replaced by numbers for this dataset (auto_grid_res;
-    the start AUTO_START_FRACTION of the end), so the saved config repeats the run."""
-    f = cfg.field
-    if cfg.model != "grid" or (f.grid_res and f.grid_res_start):
+    """cfg with its automatic settings replaced by numbers for this dataset, so the saved config repeats the
+    run: grid resolutions 0 (auto_grid_res; the start AUTO_START_FRACTION of the end) and distortion weight
+    -1 (AUTO_DISTORTION with a background grid, else 0)."""
+    f, fc = cfg.field, cfg.fit
+    if cfg.model != "grid" or (f.grid_res and f.grid_res_start and fc.distortion_weight >= 0):
         return cfg
+    if fc.distortion_weight < 0:
+        background = not uses_ndc(cfg, dataset) and outer_resolution(cfg, dataset) > 0
+        fc = replace(fc, distortion_weight=AUTO_DISTORTION if background else 0.0)
     res = f.grid_res or auto_grid_res(dataset, *grid_box(cfg, dataset))
     start = f.grid_res_start or max(8, round(AUTO_START_FRACTION * res))
-    return replace(cfg, field=replace(f, grid_res=res, grid_res_start=start))
+    return replace(cfg, field=replace(f, grid_res=res, grid_res_start=start), fit=fc)
 
 
 def make_field(cfg: RunConfig, dataset: Dataset) -> Field:

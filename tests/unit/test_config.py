@@ -14,3 +14,24 @@ def test_json_round_trip_keeps_every_setting():
 def test_presets_differ_in_size():
     assert RunConfig.default().field.grid_res == 0  # automatic: from the photos' pixel footprint (fit.auto_grid_res)
     assert 0 < RunConfig.tiny().field.grid_res < AUTO_GRID_RES_MAX
+
+
+def test_distortion_weight_is_on_by_default_only_with_a_background_grid():
+    from dataclasses import replace
+    from types import SimpleNamespace
+
+    from radiance.config import AUTO_DISTORTION
+    from radiance.fit import resolve_config
+
+    cfg = RunConfig.default()
+    cfg = replace(cfg, field=replace(cfg.field, grid_res=32, grid_res_start=16))
+    photos = SimpleNamespace(background=None, frame=None, bounds=None)  # a real place: background grid
+    synth = SimpleNamespace(background=[1.0, 1.0, 1.0], frame=None, bounds=None)  # known backdrop: box only
+    forward = SimpleNamespace(background=None, frame=SimpleNamespace(forward_facing=True), bounds=[[1.0, 9.0]])
+    assert resolve_config(cfg, photos).fit.distortion_weight == AUTO_DISTORTION
+    assert resolve_config(cfg, synth).fit.distortion_weight == 0.0
+    assert resolve_config(cfg, forward).fit.distortion_weight == 0.0  # NDC: no background grid
+    bounded = replace(cfg, field=replace(cfg.field, outer_res=0))
+    assert resolve_config(bounded, photos).fit.distortion_weight == 0.0
+    chosen = replace(cfg, fit=replace(cfg.fit, distortion_weight=0.05))
+    assert resolve_config(chosen, photos).fit.distortion_weight == 0.05
