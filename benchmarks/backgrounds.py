@@ -1,9 +1,9 @@
 """Real-capture paths on the `room` scene (the table's objects inside walls): what each buys, same data.
 
-Two comparisons, each fitted one after the other with the same settings (grid 96, 4096-ray batches,
+Two comparisons, each fitted one after the other with the same settings (grid 96, --batch-rays B,
 --epochs E) and scored on the same held-out views:
 - 360-degree rig (hemisphere): the plain bounded grid (--outer-res 0) against the background grid over
-  contracted space (--outer-res 64, the default for photos);
+  contracted space (--outer-res 64, the default for photos, with its default distortion loss 0.01);
 - forward-facing rig (LLFF-like): the NDC grid (--ndc on, chosen by itself for such a rig) against the
   360-degree path on the same data (--ndc off: the world box + background grid).
 Renders the datasets if missing and prints held-out PSNR / SSIM after each epoch with the training time,
@@ -11,7 +11,8 @@ and for the 360-degree runs the floaters: the mean opacity that the box alone (i
 switched off) gives held-out pixels whose true surface lies beyond the box (0 = a clean box).
 Usage:
 
-    .venv/bin/python benchmarks/backgrounds.py [--epochs 3] [--res 100] [--views 40] [--out out/bench/backgrounds]
+    .venv/bin/python benchmarks/backgrounds.py [--epochs 3] [--res 100] [--views 40] [--batch-rays 4096]
+                                               [--rigs hemisphere forward] [--out out/bench/backgrounds]
 """
 
 from __future__ import annotations
@@ -33,6 +34,9 @@ def parse() -> argparse.Namespace:
     p.add_argument("--epochs", type=int, default=3)
     p.add_argument("--res", type=int, default=100, help="image width and height (default 100)")
     p.add_argument("--views", type=int, default=40, help="training views (default 40; views // 4 held out)")
+    p.add_argument("--batch-rays", type=int, default=4096, help="rays per step (default 4096)")
+    p.add_argument("--rigs", nargs="+", choices=("hemisphere", "forward"), default=["hemisphere", "forward"],
+                   help="which comparisons to run (default both)")
     p.add_argument("--out", default="out/bench/backgrounds", help="datasets and runs (runs replaced)")
     return p.parse_args()
 
@@ -72,7 +76,7 @@ def main() -> int:
     args = parse()
     out = Path(args.out)
     rows = []
-    for rig, name, flags in CASES:
+    for rig, name, flags in (case for case in CASES if case[0] in args.rigs):
         data = out / f"room_{rig}_{args.res}"
         if not (data / "manifest.json").is_file():
             if radiance(["synth", "room", str(data), "--views", str(args.views), "--res", str(args.res),
@@ -81,18 +85,18 @@ def main() -> int:
         run = out / "runs" / f"{rig}_{name.replace(' ', '_')}"
         shutil.rmtree(run, ignore_errors=True)
         if radiance(["fit", str(data), "--out", str(run), "--epochs", str(args.epochs), "--grid-res", "96",
-                     "--batch-rays", "4096", "--no-progress", *flags]):
+                     "--batch-rays", str(args.batch_rays), "--no-progress", *flags]):
             return 1
         metrics = json.loads((run / "metrics.json").read_text())
         rows.append((rig, name, " ".join(flags), metrics, box_floaters(run) if rig == "hemisphere" else None))
-    print(f"\nroom, {args.res}x{args.res}, {args.views} training views, grid 96, 4096-ray batches")
+    print(f"\nroom, {args.res}x{args.res}, {args.views} training views, grid 96, {args.batch_rays}-ray batches")
     print(f"{'rig':11s} {'path':16s} {'flags':26s} " + " ".join(f"{'epoch ' + str(e):>14s}" for e in
                                                               range(1, args.epochs + 1)))
     for rig, name, flags, metrics, floaters in rows:
         cells = " ".join(f"{m['psnr']:6.2f} dB {m['elapsed_s']:4.0f}s" for m in metrics)
         extra = "" if floaters is None else f"  box opacity over the background {floaters:.3f}"
         print(f"{rig:11s} {name:16s} {flags:26s} {cells}{extra}")
-    for rig in ("hemisphere", "forward"):
+    for rig in args.rigs:
         a, b = [r for r in rows if r[0] == rig]
         print(f"{rig}: {a[1]} {a[3][-1]['psnr']:.2f} dB, {b[1]} {b[3][-1]['psnr']:.2f} dB "
               f"({b[3][-1]['psnr'] - a[3][-1]['psnr']:+.2f} dB for {b[1]}), SSIM {a[3][-1]['ssim']:.4f} / "
