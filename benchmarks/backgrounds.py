@@ -9,9 +9,11 @@ Two comparisons, each fitted one after the other with the same settings (grid 96
 Renders the datasets if missing and prints held-out PSNR / SSIM after each epoch with the training time,
 and for the 360-degree runs the floaters: the mean opacity that the box alone (its background grid
 switched off) gives held-out pixels whose true surface lies beyond the box (0 = a clean box).
+The defaults give 1560 steps at 40 views (8 x 195): 3 epochs of 4096-ray batches (300 steps) left both 360-degree runs
+underfitted (17.0-17.2 dB, 18 dB on the training rays) and hid the background grid's gain.
 Usage:
 
-    .venv/bin/python benchmarks/backgrounds.py [--epochs 3] [--res 100] [--views 40] [--batch-rays 4096]
+    .venv/bin/python benchmarks/backgrounds.py [--epochs 8] [--res 100] [--views 40] [--batch-rays 2048]
                                                [--rigs hemisphere forward] [--out out/bench/backgrounds]
 """
 
@@ -31,10 +33,10 @@ CASES = (("hemisphere", "bounded", ["--outer-res", "0"]), ("hemisphere", "backgr
 
 def parse() -> argparse.Namespace:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--epochs", type=int, default=3)
+    p.add_argument("--epochs", type=int, default=8)
     p.add_argument("--res", type=int, default=100, help="image width and height (default 100)")
     p.add_argument("--views", type=int, default=40, help="training views (default 40; views // 4 held out)")
-    p.add_argument("--batch-rays", type=int, default=4096, help="rays per step (default 4096)")
+    p.add_argument("--batch-rays", type=int, default=2048, help="rays per step (default 2048)")
     p.add_argument("--rigs", nargs="+", choices=("hemisphere", "forward"), default=["hemisphere", "forward"],
                    help="which comparisons to run (default both)")
     p.add_argument("--out", default="out/bench/backgrounds", help="datasets and runs (runs replaced)")
