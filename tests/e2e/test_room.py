@@ -52,7 +52,7 @@ def test_manifest_records_the_object_box_no_backdrop_and_the_rig(rooms):
 def test_background_pixels_lie_beyond_the_box_on_the_walls_and_floor(rooms):
     lo, hi = (np.asarray(b, np.float64) for b in SCENES["room"].bbox)
     folder = rooms["hemisphere"]
-    cams, _ = camera.from_llff_rows(np.load(folder / "poses_bounds.npy"))
+    cams, _ = camera.from_llff_rows(np.load(folder / "poses_bounds.npy", allow_pickle=False))
     names = sorted(p.stem for p in (folder / "depth").glob("*.exr"))
     outside_total = 0
     for cam, name in zip(cams, names):

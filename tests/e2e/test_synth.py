@@ -67,7 +67,7 @@ def test_metadata(dataset):
     assert man["test"] == ["test_000.png", "test_001.png"]
     assert man["bbox"] == [list(SCENES["table"].bbox[0]), list(SCENES["table"].bbox[1])]
     assert {"description", "integrator", "radiance_version"} <= set(man)
-    rows = np.load(dataset / "poses_bounds.npy")
+    rows = np.load(dataset / "poses_bounds.npy", allow_pickle=False)
     cams, bounds = camera.from_llff_rows(rows)
     meta = json.loads((dataset / "transforms.json").read_text())
     assert [f["file_path"] for f in meta["frames"]] == [f"images/{n}.png" for n in NAMES]
@@ -83,7 +83,7 @@ def test_metadata(dataset):
 
 def test_depth_points_lie_in_bbox_and_on_the_slab(dataset):
     # Unprojected depth pixels are surface points: inside the scene's box, many on the slab top z = -0.5.
-    cams, _ = camera.from_llff_rows(np.load(dataset / "poses_bounds.npy"))
+    cams, _ = camera.from_llff_rows(np.load(dataset / "poses_bounds.npy", allow_pickle=False))
     lo, hi = np.asarray(SCENES["table"].bbox)
     on_slab = 0
     for cam, n in zip(cams, NAMES):

@@ -30,7 +30,7 @@ def test_pose_rows_must_match_image_count(tmp_path):
 
 def test_nan_llff_row_is_named(tmp_path):
     make_llff(tmp_path)
-    rows = np.load(tmp_path / "poses_bounds.npy")
+    rows = np.load(tmp_path / "poses_bounds.npy", allow_pickle=False)
     rows[3, 5] = np.nan
     np.save(tmp_path / "poses_bounds.npy", rows)
     message = load_error(tmp_path)
