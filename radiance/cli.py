@@ -129,6 +129,8 @@ def _add_fit(sub):
                         "0 = none (default: 64 for photos, 0 for renders with a known background)")
     p.add_argument("--distortion", type=float, help="distortion-loss weight (mip-NeRF 360; concentrates weights); default "
                    "0.01 with a background grid, else 0")
+    p.add_argument("--entropy", type=float, help="weight of the entropy of each ray's box-only opacity (clears the "
+                   "box's haze in front of the background grid); default 0.01 with a background grid, else 0")
     p.add_argument("--ndc", choices=["auto", "on", "off"],
                    help="model the scene in normalized device coordinates, samples linear in disparity out to "
                         "infinity (forward-facing captures, as LLFF); auto: on when every camera looks one way")
@@ -190,13 +192,14 @@ def _fit_config(args):
     flags = {"downscale": (cfg, "downscale"), "holdout_every": (cfg, "holdout_every"), "device": (cfg, "device"),
              "epochs": (cfg.fit, "epochs"), "batch_rays": (cfg.fit, "batch_rays"), "seed": (cfg.fit, "seed"),
              "background": (cfg.fit, "background"), "tv": (cfg.fit, "tv_weight"),
-             "distortion": (cfg.fit, "distortion_weight"), "grid_res": (cfg.field, "grid_res"),
+             "distortion": (cfg.fit, "distortion_weight"), "entropy": (cfg.fit, "entropy_weight"),
+             "grid_res": (cfg.field, "grid_res"),
              "budget": (cfg.fit, "budget_minutes"), "eval_every": (cfg.fit, "eval_every"),
              "outer_res": (cfg.field, "outer_res"), "ndc": (cfg.field, "ndc"), "masks": (cfg, "masks"),
              "exposure": (cfg.fit, "exposure")}
     flags.update({flag: (cfg.nerf, attr) for flag, attr in NERF_ATTRS.items()})
     only = {**{flag: "nerf" for flag in NERF_ATTRS}, "grid_res": "grid", "tv": "grid", "distortion": "grid",
-            "outer_res": "grid", "ndc": "grid"}
+            "entropy": "grid", "outer_res": "grid", "ndc": "grid"}
     for flag, (obj, attr) in flags.items():
         value = getattr(args, flag)
         if value is not None:
@@ -352,8 +355,8 @@ def _add_run(sub):
     p.add_argument("--max-size", type=positive, metavar="PX", help="poses: longest side SIFT sees")
     p.add_argument("--per-image-camera", action="store_true", help="poses: a camera per photo")
     for flag, kind in (("--batch-rays", positive), ("--grid-res", positive), ("--outer-res", int),
-                       ("--holdout-every", positive), ("--tv", float), ("--distortion", float), ("--seed", int),
-                       ("--budget", positive_float), ("--eval-every", positive)):
+                       ("--holdout-every", positive), ("--tv", float), ("--distortion", float),
+                       ("--entropy", float), ("--seed", int), ("--budget", positive_float), ("--eval-every", positive)):
         p.add_argument(flag, type=kind, help=f"fit: as radiance fit {flag}")
     p.add_argument("--background", choices=["auto", "white", "black", "learned"], help="fit: background")
     p.add_argument("--ndc", choices=["auto", "on", "off"], help="fit: as radiance fit --ndc")
@@ -384,8 +387,9 @@ def _cmd_run(args) -> int:
     opts = RunOptions(Path(args.photos), Path(args.out), model=args.model, epochs=args.epochs, res=args.res,
                       poses_flags=_flags(args, ("matcher", "max_size"), ("per_image_camera",)),
                       fit_flags=_flags(args, ("preset", "downscale", "batch_rays", "grid_res", "outer_res",
-                                              "holdout_every", "tv", "distortion", "ndc", "seed", "background", "budget",
-                                              "eval_every", "device", "center", "radius", "up", "masks"),
+                                              "holdout_every", "tv", "distortion", "entropy", "ndc", "seed",
+                                              "background", "budget", "eval_every", "device", "center", "radius",
+                                              "up", "masks"),
                                         ("exposure",)),
                       render_flags=_flags(args, ("frames", "path", "device"), ("no_orbit",)),
                       progress=not args.no_progress)

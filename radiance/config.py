@@ -14,6 +14,7 @@ from radiance.errors import InputError
 AUTO_GRID_RES_MAX = 160  # 160^3 with 12 features and Adam's moments: 2.9 GiB peak on the 200-pixel table
 AUTO_START_FRACTION = 0.4  # 64 of 160, the fixed start that the table benchmarks were measured with
 AUTO_DISTORTION = 0.01  # with a background grid: beer 24.19 -> 24.90 dB at 6 epochs (README, photos)
+AUTO_ENTROPY = 0.01  # with a background grid, from a quarter of the run: clears the box's haze (README)
 
 
 @dataclass
@@ -59,6 +60,11 @@ class FitConfig:
     occupancy_every: steps between occupancy-grid refreshes; occupancy_start: epochs before the first.
     distortion_weight: weight of mip-NeRF 360's distortion loss (concentrates each ray's weight); -1: auto,
         AUTO_DISTORTION when a background grid is fitted (photos), 0 otherwise (resolved and saved).
+    entropy_weight: weight of the binary entropy of each ray's box-only opacity (with a background grid:
+        pushes the box to be either opaque or clear along every ray, so what lies behind the box is left to
+        the background grid instead of a faint haze in the box); -1: auto, AUTO_ENTROPY with a background
+        grid, 0 otherwise (resolved and saved). entropy_start: fraction of the run before it is switched
+        on (from the start it keeps the surfaces from forming: every ray's opacity starts small).
     budget_minutes: stop training after this many minutes of training time (0: no limit); the stop
         evaluates and checkpoints the partial epoch. exposure: learn a colour scale and offset per training
         photo (phones change exposure between shots); held-out views are rendered without one.
@@ -73,6 +79,8 @@ class FitConfig:
     lr_decay: float = 0.1
     tv_weight: float = 0.0
     distortion_weight: float = -1.0
+    entropy_weight: float = -1.0
+    entropy_start: float = 0.25
     upsample_epochs: tuple[float, ...] = (0.25, 0.5)
     step_ratio: float = 0.5
     weight_threshold: float = 1e-3

@@ -11,7 +11,8 @@ Background (cfg.outer_res > 0): space outside the box is contracted into a shell
 mip-NeRF 360 and DVGO v2 (x = (p - centre) / half-extent; where m = max|x_i| > 1, x -> (2 - 1/m) x / m, so
 everything out to infinity lands in the shell between [-1, 1]^3 and [-2, 2]^3), and a coarse outer density + feature grid over
 [-2, 2]^3 explains it, decoded by the same MLP. Rays sample it evenly in disparity, so a floor, walls
-or a far room are modelled there instead of as floaters inside the box. An outer sample's raw density is
+or a far room are modelled there instead of as floaters inside the box (the fit's entropy term on each
+ray's box-only opacity clears the faint haze the box would otherwise keep). An outer sample's raw density is
 its optical depth directly (softplus(raw + outer_shift)): samples are about evenly spaced in contracted
 space, so one value per sample plays the role of density x step.
 
@@ -32,8 +33,8 @@ from scipy.ndimage import maximum_filter
 
 from radiance.config import FieldConfig
 from radiance.mlp import MLP
-from radiance.render import (RayOutput, composite_weights, distortion, march, march_unbounded, ndc_rays, ray_sum,
-                             sigmoid, softplus, world_t)
+from radiance.render import (RayOutput, binary_entropy, composite_weights, distortion, march, march_unbounded,
+                             ndc_rays, ray_sum, sigmoid, softplus, world_t)
 
 MLP_KEY = "mlp.weights"
 
@@ -83,6 +84,7 @@ class VoxelField:
         self.step_ratio = step_ratio  # march step, in voxels of the current grid
         self.weight_threshold = weight_threshold  # samples below it skip the colour MLP
         self.distortion_weight = distortion_weight  # > 0: render() also returns the distortion loss
+        self.entropy_on = False  # True (set by the fit, background grid only): render() returns the box's entropy
         self.box_min = np.asarray(box_min, dtype=np.float64)
         self.box_max = np.asarray(box_max, dtype=np.float64)
         extent = float((self.box_max - self.box_min).max())
@@ -265,11 +267,14 @@ class VoxelField:
             w_c = dr.gather(mi.Float, w, sel, mode=dr.ReduceMode.Local)  # Local: see render.sum_before
             rgb = ray_sum(w_c * c, ray_c, n_rays)
         rgb = rgb + (1.0 - opacity) * background
-        spread = None
+        spread = entropy = None
         if self.distortion_weight > 0 and dr.grad_enabled(w):
             spread = self._distortion(s, w, step, diag, n_rays)
+        if self.entropy_on and self.outer and dr.grad_enabled(w):
+            box_tau = ray_sum(dr.select(s.outer, 0.0, tau), s.ray, n_rays)
+            entropy = binary_entropy(1.0 - dr.exp(-box_tau))
         return RayOutput(rgb=rgb, opacity=opacity, depth=depth, n_density=n_density, n_color=n_color,
-                         distortion=spread)
+                         distortion=spread, entropy=entropy)
 
     def _distortion(self, s, w: mi.Float, step: float, diag: float, n_rays: int) -> mi.Float:
         """Distortion loss on a normalised distance: t / diag in the box alone; with the background grid

@@ -28,7 +28,7 @@ from drjit.opt import Adam
 from tqdm import tqdm
 
 from radiance import frame
-from radiance.config import AUTO_DISTORTION, AUTO_GRID_RES_MAX, AUTO_START_FRACTION, RunConfig
+from radiance.config import AUTO_DISTORTION, AUTO_ENTROPY, AUTO_GRID_RES_MAX, AUTO_START_FRACTION, RunConfig
 from radiance.dataset import Dataset
 from radiance.errors import InputError
 from radiance.evaluate import psnr, ssim
@@ -245,14 +245,18 @@ def auto_grid_res(dataset: Dataset, box_min, box_max, space) -> int:
 
 def resolve_config(cfg: RunConfig, dataset: Dataset) -> RunConfig:
     """cfg with its automatic settings replaced by numbers for this dataset, so the saved config repeats the
-    run: grid resolutions 0 (auto_grid_res; the start AUTO_START_FRACTION of the end) and distortion weight
-    -1 (AUTO_DISTORTION with a background grid, else 0)."""
+    run: grid resolutions 0 (auto_grid_res; the start AUTO_START_FRACTION of the end), distortion and entropy
+    weights -1 (AUTO_DISTORTION and AUTO_ENTROPY with a background grid, else 0)."""
     f, fc = cfg.field, cfg.fit
-    if cfg.model != "grid" or (f.grid_res and f.grid_res_start and fc.distortion_weight >= 0):
+    if cfg.model != "grid" or (f.grid_res and f.grid_res_start and fc.distortion_weight >= 0
+                               and fc.entropy_weight >= 0):
         return cfg
-    if fc.distortion_weight < 0:
+    if fc.distortion_weight < 0 or fc.entropy_weight < 0:
         background = not uses_ndc(cfg, dataset) and outer_resolution(cfg, dataset) > 0
-        fc = replace(fc, distortion_weight=AUTO_DISTORTION if background else 0.0)
+        if fc.distortion_weight < 0:
+            fc = replace(fc, distortion_weight=AUTO_DISTORTION if background else 0.0)
+        if fc.entropy_weight < 0:
+            fc = replace(fc, entropy_weight=AUTO_ENTROPY if background else 0.0)
     res = f.grid_res or auto_grid_res(dataset, *grid_box(cfg, dataset))
     start = f.grid_res_start or max(8, round(AUTO_START_FRACTION * res))
     return replace(cfg, field=replace(f, grid_res=res, grid_res_start=start), fit=fc)
@@ -435,6 +439,8 @@ def train_step(field, opt, rays: TrainRays, perm, start: int, n: int, step: int,
         loss = loss + dr.mean(dr.squared_norm(coarse - target)) / 3.0
     if cfg.fit.distortion_weight > 0 and out.distortion is not None:
         loss = loss + cfg.fit.distortion_weight * out.distortion
+    if out.entropy is not None:
+        loss = loss + cfg.fit.entropy_weight * out.entropy
     if cfg.fit.tv_weight > 0 and cfg.model == "grid":
         loss = loss + cfg.fit.tv_weight * field.tv_loss(opt)
     mse = dr.detach(mse)
@@ -513,6 +519,8 @@ def fit(dataset: Dataset, cfg: RunConfig, run_dir: Path, resume: bool = False, p
                     opt[key] = value  # new shape: Adam's moments for it restart
             n = min(cfg.fit.batch_rays, rays.count - start)
             set_learning_rates(opt, cfg, step / total_steps)
+            if grid:
+                field.entropy_on = cfg.fit.entropy_weight > 0 and step >= cfg.fit.entropy_start * total_steps
             loss, out = train_step(field, opt, rays, perm, start, n, step, background, cfg)
             step += 1
             if grid and step >= cfg.fit.occupancy_start * steps_per_epoch and step % cfg.fit.occupancy_every == 0:

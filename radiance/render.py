@@ -26,6 +26,8 @@ class RayOutput:
         (an NDC field: opacity x the world distance of the weight-averaged NDC distance);
     n_density, n_color: samples that reached the density lookup and the colour decoder (Python ints).
     distortion: Float (1,) mean distortion loss of the batch (t in box diagonals), when gradients are on.
+    entropy: Float (1,) mean binary entropy of the rays' box-only opacity, when gradients and the field's
+        entropy term are on.
     """
 
     rgb: mi.Array3f
@@ -34,6 +36,7 @@ class RayOutput:
     n_density: int
     n_color: int
     distortion: mi.Float | None = None
+    entropy: mi.Float | None = None
 
 
 @dataclass
@@ -210,6 +213,13 @@ def distortion(ray: mi.UInt32, t: mi.Float, w: mi.Float, step, n_rays: int) -> m
     starts = ray_starts(ray, n_rays)
     pair = 2.0 * w * (t * sum_before(w, starts) - sum_before(w * t, starts))
     return dr.sum(pair + w * w * (step / 3.0)) / n_rays
+
+
+def binary_entropy(opacity: mi.Float, eps: float = 1e-4) -> mi.Float:
+    """Mean of -(a log a + (1 - a) log(1 - a)) over rays, a = opacity clipped to [eps, 1 - eps]: 0 for
+    clear and opaque rays, largest for half-covered ones (a haze); its gradient vanishes at both ends."""
+    a = dr.clip(opacity, eps, 1.0 - eps)
+    return dr.mean(-(a * dr.log(a) + (1.0 - a) * dr.log(1.0 - a)))
 
 
 def ray_sum(values, ray: mi.UInt32, n_rays: int):

@@ -16,11 +16,11 @@ def test_presets_differ_in_size():
     assert 0 < RunConfig.tiny().field.grid_res < AUTO_GRID_RES_MAX
 
 
-def test_distortion_weight_is_on_by_default_only_with_a_background_grid():
+def test_distortion_and_entropy_weights_are_on_by_default_only_with_a_background_grid():
     from dataclasses import replace
     from types import SimpleNamespace
 
-    from radiance.config import AUTO_DISTORTION
+    from radiance.config import AUTO_DISTORTION, AUTO_ENTROPY
     from radiance.fit import resolve_config
 
     cfg = RunConfig.default()
@@ -28,10 +28,11 @@ def test_distortion_weight_is_on_by_default_only_with_a_background_grid():
     photos = SimpleNamespace(background=None, frame=None, bounds=None)  # a real place: background grid
     synth = SimpleNamespace(background=[1.0, 1.0, 1.0], frame=None, bounds=None)  # known backdrop: box only
     forward = SimpleNamespace(background=None, frame=SimpleNamespace(forward_facing=True), bounds=[[1.0, 9.0]])
-    assert resolve_config(cfg, photos).fit.distortion_weight == AUTO_DISTORTION
-    assert resolve_config(cfg, synth).fit.distortion_weight == 0.0
-    assert resolve_config(cfg, forward).fit.distortion_weight == 0.0  # NDC: no background grid
+    weights = lambda c, d: (resolve_config(c, d).fit.distortion_weight, resolve_config(c, d).fit.entropy_weight)
+    assert weights(cfg, photos) == (AUTO_DISTORTION, AUTO_ENTROPY)
+    assert weights(cfg, synth) == (0.0, 0.0)
+    assert weights(cfg, forward) == (0.0, 0.0)  # NDC: no background grid
     bounded = replace(cfg, field=replace(cfg.field, outer_res=0))
-    assert resolve_config(bounded, photos).fit.distortion_weight == 0.0
-    chosen = replace(cfg, fit=replace(cfg.fit, distortion_weight=0.05))
-    assert resolve_config(chosen, photos).fit.distortion_weight == 0.05
+    assert weights(bounded, photos) == (0.0, 0.0)
+    chosen = replace(cfg, fit=replace(cfg.fit, distortion_weight=0.05, entropy_weight=0.0))
+    assert weights(chosen, photos) == (0.05, 0.0)

@@ -79,3 +79,32 @@ def test_distortion_with_a_background_grid_uses_normalised_disparity():
     field.outer = False  # the box alone keeps t / diag
     box_only = float(field._distortion(s, mi.Float([0.5, 0.5]), 0.1, float(np.sqrt(12)), 1)[0])
     assert box_only > 100
+
+
+def test_entropy_is_that_of_the_box_alone_and_pushes_a_haze_towards_clear():
+    # a faint uniform haze in the box (its background grid holds the same density): the entropy term sees
+    # the box's opacity only, as the box renders it with its background switched off
+    cfg = FieldConfig(grid_res=8, grid_res_start=8, features=2, hidden=8, outer_res=8, alpha_init=0.02)
+    field = VoxelField(cfg, [-1] * 3, [1] * 3, outer_near=0.5)
+    params = {k: mi.TensorXf(np.asarray(v)) if isinstance(v, mi.TensorXf) else v
+              for k, v in field.initial_params().items()}  # copies: not the textures' own tensors
+    dr.enable_grad(params["density"])
+    field.load(params)
+    rng = np.random.default_rng(1)
+    o = np.tile([[0.0, 0.0, 4.0]], (64, 1)) + rng.normal(scale=0.3, size=(64, 3)) * [1, 1, 0]
+    d = np.tile([[0.0, 0.0, -1.0]], (64, 1)) + rng.normal(scale=0.05, size=(64, 3))
+    d /= np.linalg.norm(d, axis=1, keepdims=True)
+    rays = mi.Array3f(o.T.astype(np.float32)), mi.Array3f(d.T.astype(np.float32))
+    jitter, black = dr.full(mi.Float, 0.5, 64), mi.Array3f(0.0)
+    assert field.render(*rays, jitter, black).entropy is None  # off until the fit switches it on
+    field.entropy_on = True
+    out = field.render(*rays, jitter, black)
+    field.outer = False
+    with dr.suspend_grad():
+        a = np.asarray(field.render(*rays, jitter, black).opacity)
+    assert 0.05 < a.min() and a.max() < 0.5  # a haze, neither clear nor opaque
+    expected = np.mean(-(a * np.log(a) + (1 - a) * np.log(1 - a)))
+    assert abs(float(out.entropy[0]) - expected) < 1e-4 * expected
+    dr.backward(out.entropy)
+    grad = np.asarray(dr.grad(params["density"]))
+    assert grad.sum() > 0 and grad.min() >= 0  # descending it lowers the box's density: towards clear
