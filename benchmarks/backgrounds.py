@@ -3,7 +3,8 @@
 Two comparisons, each fitted one after the other with the same settings (grid 96, --batch-rays B,
 --epochs E) and scored on the same held-out views:
 - 360-degree rig (hemisphere): the plain bounded grid (--outer-res 0) against the background grid over
-  contracted space (--outer-res 64, the default for photos, with its default distortion loss 0.01);
+  contracted space (--outer-res 64, the default for photos, with its default distortion and box-entropy
+  terms, 0.01 each);
 - forward-facing rig (LLFF-like): the NDC grid (--ndc on, chosen by itself for such a rig) against the
   360-degree path on the same data (--ndc off: the world box + background grid).
 Renders the datasets if missing and prints held-out PSNR / SSIM after each epoch with the training time,
@@ -25,6 +26,8 @@ import shutil
 import sys
 from pathlib import Path
 
+import numpy as np
+
 from radiance.cli import main as radiance
 
 CASES = (("hemisphere", "bounded", ["--outer-res", "0"]), ("hemisphere", "background grid", ["--outer-res", "64"]),
@@ -43,10 +46,9 @@ def parse() -> argparse.Namespace:
     return p.parse_args()
 
 
-def box_floaters(run: Path) -> float:
-    """Mean box-only opacity over held-out pixels whose rays cross the box and whose true surface (the
-    dataset's depth/<name>.exr) lies beyond the box's far side."""
-    import numpy as np
+def box_floaters(run: Path):
+    """Box-only opacity (numpy array) of the held-out pixels whose rays cross the box and whose true surface
+    (the dataset's depth/<name>.exr) lies beyond the box's far side."""
     import OpenEXR
 
     from radiance import backend
@@ -71,7 +73,7 @@ def box_floaters(run: Path) -> float:
         t_true = z_true / (d @ cam.world_from_cam[:3, 2])  # z-depth -> distance along the unit ray
         beyond = (t_in < t_out) & (t_true > t_out * 1.01)
         covered.append(opacity[beyond])
-    return float(np.mean(np.concatenate(covered)))
+    return np.concatenate(covered)
 
 
 def main() -> int:
@@ -96,7 +98,8 @@ def main() -> int:
                                                               range(1, args.epochs + 1)))
     for rig, name, flags, metrics, floaters in rows:
         cells = " ".join(f"{m['psnr']:6.2f} dB {m['elapsed_s']:4.0f}s" for m in metrics)
-        extra = "" if floaters is None else f"  box opacity over the background {floaters:.3f}"
+        extra = "" if floaters is None else (f"  box opacity over the background: mean {floaters.mean():.3f}, "
+                                             f"median {np.median(floaters):.3f}, > 0.5 on {np.mean(floaters > 0.5):.1%}")
         print(f"{rig:11s} {name:16s} {flags:26s} {cells}{extra}")
     for rig in args.rigs:
         a, b = [r for r in rows if r[0] == rig]

@@ -17,6 +17,12 @@ others and keep 0.03-0.16x the median observations at 3.5-13.5x the median repro
 unreliable-view rule (radiance.colmap._drop_unreliable) off, one is flipped by 178 deg and the others are
 0.3-4.4 deg / 0.3-8% off, so dropping them is right. Tinting the ball's fine texture with large patches
 added no keypoints in those views (795 against 796) and registered 55/60.
+Then (2026-12-16, --scene thin --spp 16) the slab became a drum with a coarse dead-leaves band on its side,
+for the low views to see: 0.2 deep, 56/60 (0.087 deg / 0.160%); 0.3 deep (the scene now), 58/60 (0.097
+deg / 0.219%) and, with the band's discs coarser (r 8-160 texture px, the scene now), 58/60 (0.136 deg /
+0.238%): still FAIL. The two left out, train_003 and train_020, stand 10.8 and 11.4 deg up with their
+nearest views 24.5 and 15.4 deg away; with the unreliable-view rule off the mapper itself left out
+train_003, train_011 and train_020 (57/60), so it is placement, not the rule, that fails there.
 """
 
 from __future__ import annotations

@@ -165,18 +165,31 @@ def mesh(name: str, positions: np.ndarray, faces: np.ndarray, uv: np.ndarray, bs
     return m
 
 
-def slab(radius: float, z_bottom: float, z_top: float, n_around: int = 128):
+def slab(radius: float, z_bottom: float, z_top: float, n_around: int = 128, side: bool = True):
     """(positions, faces, uv) of a closed round slab (a flat cylinder with caps), planar uv over x, y.
 
     uv = ((x / radius + 1) / 2, (y / radius + 1) / 2), so a square texture lies flat on the top face.
+    side=False leaves the side open, for a separately textured slab_side.
     """
     rim = np.linspace(0.0, radius, 24)
     pieces = [np.stack([rim, np.full_like(rim, z_bottom)], 1),
-              np.array([[radius, z_bottom], [radius, z_top]]),
+              *([np.array([[radius, z_bottom], [radius, z_top]])] if side else []),
               np.stack([rim[::-1], np.full_like(rim, z_top)], 1)]
     pos, faces, _ = revolve(pieces, n_around)
     uv = (pos[:, :2] / radius + 1.0) / 2.0
     return pos, faces, uv.astype(np.float32)
+
+
+def slab_side(radius: float, z_bottom: float, z_top: float, n_around: int = 512):
+    """(positions, faces, uv) of the side of a round slab: u = angle / 2 pi around, v = 0 -> 1 upwards."""
+    return revolve([np.array([[radius, z_bottom], [radius, z_top]])], n_around)
+
+
+def strip_texture(square: np.ndarray, pieces: int) -> np.ndarray:
+    """A (H / pieces, W * pieces, 3) strip cut from a square texture, its horizontal bands laid side by
+    side: a band to wrap around a slab's side without repeating (a repeat would look alike from two sides)."""
+    rows = square.shape[0] // pieces
+    return np.concatenate([square[k * rows:(k + 1) * rows] for k in range(pieces)], axis=1)
 
 
 def torus(major: float, minor: float, n_major: int = 96, n_minor: int = 32):
