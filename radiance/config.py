@@ -188,6 +188,8 @@ class RunConfig:
             values = dict(raw.get(key, {}))
             if key == "fit" and "upsample_epochs" in values:
                 values["upsample_epochs"] = tuple(values["upsample_epochs"])
+            if key == "fit" and key in raw:
+                values.setdefault("entropy_weight", 0.0)  # saved before the term existed: the run had none
             if key == "frame":
                 values.update({k: tuple(values[k]) for k in ("center", "up") if values.get(k) is not None})
             kwargs[key] = cls(**values)

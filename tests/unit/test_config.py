@@ -11,6 +11,15 @@ def test_json_round_trip_keeps_every_setting():
     assert isinstance(again.fit.upsample_epochs, tuple)
 
 
+def test_a_config_saved_before_the_entropy_term_resumes_without_it():
+    import json
+
+    raw = json.loads(RunConfig.default().to_json())
+    del raw["fit"]["entropy_weight"]
+    assert RunConfig.from_json(json.dumps(raw)).fit.entropy_weight == 0.0
+    assert RunConfig.from_json(RunConfig.default().to_json()).fit.entropy_weight == -1.0  # auto, as saved
+
+
 def test_presets_differ_in_size():
     assert RunConfig.default().field.grid_res == 0  # automatic: from the photos' pixel footprint (fit.auto_grid_res)
     assert 0 < RunConfig.tiny().field.grid_res < AUTO_GRID_RES_MAX
