@@ -140,10 +140,14 @@ def test_bad_checkpoint_is_one_line_error(run, tmp_path, capsys):
     assert main(["render", str(tmp_path / "nothing")]) == 2
 
 
-def test_steady_state_steps_compile_no_new_kernels(data):
+@pytest.mark.parametrize("background_grid", [False, True])
+def test_steady_state_steps_compile_no_new_kernels(data, background_grid):
     cfg = fitting.RunConfig.tiny()
+    if background_grid:  # as photos get it: background grid, distortion and box-entropy terms
+        cfg.field.outer_res, cfg.fit.distortion_weight, cfg.fit.entropy_weight = 8, 0.01, 0.01
     ds = load_dataset(data)
     field = fitting.make_field(cfg, ds)
+    field.entropy_on = background_grid  # fit() switches it on a quarter into the run
     background = fitting.resolve_background(cfg, ds)
     opt = fitting.make_optimizer(cfg, field.initial_params(), background)
     rays = fitting.training_rays(ds)
@@ -151,7 +155,8 @@ def test_steady_state_steps_compile_no_new_kernels(data):
 
     def step(i):
         fitting.set_learning_rates(opt, cfg, i / 10)  # new rates each step, as in fit()
-        loss, _ = fitting.train_step(field, opt, rays, perm, 256 * i, 256, i, background, cfg)
+        loss, out = fitting.train_step(field, opt, rays, perm, 256 * i, 256, i, background, cfg)
+        assert (out.entropy is not None) == background_grid
         return float(loss[0])
 
     for i in range(3):
