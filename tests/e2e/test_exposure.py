@@ -38,7 +38,7 @@ def test_exposure_correction_recovers_drifting_photos(tmp_path):
     # without a correction, lose nothing (18.20 vs 18.22 dB: this tiny field's capacity is the limit there)
     assert exposed["loss"] < 0.6 * plain["loss"], (plain, exposed)
     assert exposed["psnr"] > plain["psnr"] - 0.3, (plain, exposed)
-    ckpt = np.load(tmp_path / "exposed" / "ckpt" / "epoch_005.npz")
+    ckpt = np.load(tmp_path / "exposed" / "ckpt" / "epoch_005.npz", allow_pickle=False)
     log_scale = ckpt["exposure"].reshape(12, 2, 3)[:, 0].mean(axis=1)
     dark, bright = log_scale[gains < 1].mean(), log_scale[gains == 1].mean()
     assert dark < bright - 0.1  # the darkened photos got the smaller scales

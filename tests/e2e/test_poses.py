@@ -88,7 +88,7 @@ def test_poses_writes_a_consistent_dataset(poses_run):
     assert sorted(p.name for p in (scene / "images").iterdir()) == names
     for f in (2, 4, 8):
         assert sorted(p.stem for p in (scene / f"images_{f}").iterdir()) == [Path(n).stem for n in names]
-    rows = np.load(scene / "poses_bounds.npy")
+    rows = np.load(scene / "poses_bounds.npy", allow_pickle=False)
     np.testing.assert_allclose(rows, colmap_model.llff_poses_bounds(model))
     assert rows.shape == (8, 17) and np.all(rows[:, 15] > 0) and np.all(rows[:, 16] > rows[:, 15])
     w, h = model.cameras[0].width, model.cameras[0].height
@@ -154,7 +154,7 @@ def test_unplaceable_photos_are_named_and_left_out(tmp_path):
     assert set(r.unregistered) == {"zz_noise_a.jpg", "zz_noise_b.jpg"}
     assert "zz_noise_a.jpg" in colmap.format_summary(r)
     assert sorted(p.name for p in (tmp_path / "scene" / "images").iterdir()) == names
-    assert np.load(tmp_path / "scene" / "poses_bounds.npy").shape == (8, 17)
+    assert np.load(tmp_path / "scene" / "poses_bounds.npy", allow_pickle=False).shape == (8, 17)
 
 
 def test_too_few_registered_stops_and_names_failures(tmp_path):
@@ -208,7 +208,7 @@ def test_imgs2poses_script_poses_scene_images_in_place(tmp_path):
                           capture_output=True, text=True)
     assert proc.returncode == 0, proc.stderr[-2000:]
     assert digest(scene / "images") == before
-    rows = np.load(scene / "poses_bounds.npy")
+    rows = np.load(scene / "poses_bounds.npy", allow_pickle=False)
     assert rows.shape == (6, 17)
     np.testing.assert_allclose(rows[:, 4], 640) and np.testing.assert_allclose(rows[:, 9], 360)
     assert colmap_model.read_sparse_model(scene / "sparse" / "0")[0] == names
