@@ -84,7 +84,7 @@ class VoxelField:
         self.step_ratio = step_ratio  # march step, in voxels of the current grid
         self.weight_threshold = weight_threshold  # samples below it skip the colour MLP
         self.distortion_weight = distortion_weight  # > 0: render() also returns the distortion loss
-        self.entropy_on = False  # True (set by the fit, background grid only): render() returns the box's entropy
+        self.entropy_on = False  # True (set by the fit): render() also returns the box opacity's entropy
         self.box_min = np.asarray(box_min, dtype=np.float64)
         self.box_max = np.asarray(box_max, dtype=np.float64)
         extent = float((self.box_max - self.box_min).max())
@@ -270,8 +270,8 @@ class VoxelField:
         spread = entropy = None
         if self.distortion_weight > 0 and dr.grad_enabled(w):
             spread = self._distortion(s, w, step, diag, n_rays)
-        if self.entropy_on and self.outer and dr.grad_enabled(w):
-            box_tau = ray_sum(dr.select(s.outer, 0.0, tau), s.ray, n_rays)
+        if self.entropy_on and dr.grad_enabled(w):  # the box's own opacity: background samples left out
+            box_tau = ray_sum(dr.select(s.outer, 0.0, tau) if self.outer else tau, s.ray, n_rays)
             entropy = binary_entropy(1.0 - dr.exp(-box_tau))
         return RayOutput(rgb=rgb, opacity=opacity, depth=depth, n_density=n_density, n_color=n_color,
                          distortion=spread, entropy=entropy)

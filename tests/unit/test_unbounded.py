@@ -105,6 +105,8 @@ def test_entropy_is_that_of_the_box_alone_and_pushes_a_haze_towards_clear():
     assert 0.05 < a.min() and a.max() < 0.5  # a haze, neither clear nor opaque
     expected = np.mean(-(a * np.log(a) + (1 - a) * np.log(1 - a)))
     assert abs(float(out.entropy[0]) - expected) < 1e-4 * expected
+    box_alone = field.render(*rays, jitter, black).entropy  # --entropy W without a background grid
+    assert abs(float(box_alone[0]) - expected) < 1e-4 * expected
     dr.backward(out.entropy)
     grad = np.asarray(dr.grad(params["density"]))
     assert grad.sum() > 0 and grad.min() >= 0  # descending it lowers the box's density: towards clear
