@@ -81,6 +81,9 @@ def _add_poses(sub):
     cam.add_argument("--per-image-camera", dest="single_camera", action="store_false",
                      help="a pinhole camera (focal, centre) per photo, no lens distortion: zoom, or several "
                           "cameras of one image size")
+    p.add_argument("--no-guided", dest="guided", action="store_false",
+                   help="exhaustive matching without COLMAP's guided matching (faster; wide-baseline photos of an "
+                        "unordered set may not register)")
     p.add_argument("--force", action="store_true", help="start over instead of reusing finished stages")
 
 
@@ -90,7 +93,7 @@ def _cmd_poses(args) -> int:
     from radiance import colmap
 
     opts = replace(colmap.PosesOptions(), matcher=args.matcher, single_camera=args.single_camera,
-                   force=args.force)
+                   guided=args.guided, force=args.force)
     if args.max_size is not None:
         opts = replace(opts, max_size=args.max_size)
     print(colmap.format_summary(colmap.run_poses(args.photos, args.out, opts)))
@@ -354,6 +357,7 @@ def _add_run(sub):
     p.add_argument("--matcher", choices=["auto", "exhaustive", "sequential"], help="poses: feature matching")
     p.add_argument("--max-size", type=positive, metavar="PX", help="poses: longest side SIFT sees")
     p.add_argument("--per-image-camera", action="store_true", help="poses: a camera per photo")
+    p.add_argument("--no-guided", action="store_true", help="poses: exhaustive matching unguided")
     for flag, kind in (("--batch-rays", positive), ("--grid-res", positive), ("--outer-res", int),
                        ("--holdout-every", positive), ("--tv", float), ("--distortion", float),
                        ("--entropy", float), ("--seed", int), ("--budget", positive_float), ("--eval-every", positive)):
@@ -385,7 +389,7 @@ def _cmd_run(args) -> int:
     from radiance.pipeline import RunOptions, run_pipeline
 
     opts = RunOptions(Path(args.photos), Path(args.out), model=args.model, epochs=args.epochs, res=args.res,
-                      poses_flags=_flags(args, ("matcher", "max_size"), ("per_image_camera",)),
+                      poses_flags=_flags(args, ("matcher", "max_size"), ("per_image_camera", "no_guided")),
                       fit_flags=_flags(args, ("preset", "downscale", "batch_rays", "grid_res", "outer_res",
                                               "holdout_every", "tv", "distortion", "entropy", "ndc", "seed",
                                               "background", "budget", "eval_every", "device", "center", "radius",

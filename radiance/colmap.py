@@ -90,11 +90,24 @@ def _consecutive_pairs_verified(database: str, names: list[str], min_inliers: in
     return sum(p in good for p in pairs) / max(len(pairs), 1)
 
 
+def _clear_matches(database: str) -> None:
+    """Forget every match and verified pair geometry in a COLMAP database (features stay)."""
+    import pycolmap
+
+    db = pycolmap.Database.open(database)
+    try:
+        db.clear_matches()
+        db.clear_two_view_geometries()
+    finally:
+        db.close()
+
+
 def _sfm_match(a: dict) -> dict:
     """Sequential matching inside a window of ``overlap`` neighbours (no quadratic jumps: see "Matching
     and folds" in the module docstring), then exhaustive matching when the photos are not a sequence."""
     import pycolmap
 
+    _clear_matches(a["database"])  # a rerun with other settings matches every pair again
     matching = pycolmap.FeatureMatchingOptions()
     matching.num_threads = a["num_threads"]
     used = a["matcher"]
@@ -107,7 +120,10 @@ def _sfm_match(a: dict) -> dict:
         if used == "auto":
             used = "sequential" if frac >= a["sequence_fraction"] else "exhaustive"
             print(f"RADIANCE consecutive photos matched: {frac:.0%} -> {used}", file=sys.stderr, flush=True)
-    if used == "exhaustive":  # pairs already matched above are skipped by COLMAP
+    if used == "exhaustive":  # unguided, the pairs already matched above are skipped by COLMAP
+        if a["guided"]:  # guided: every pair again, each under its verified geometry (PosesOptions.guided)
+            _clear_matches(a["database"])
+            matching.guided_matching = True
         pycolmap.match_exhaustive(a["database"], matching_options=matching)
     frac = _consecutive_pairs_verified(a["database"], a["names"], a["min_inliers"])
     return {"matcher": used, "sequence_fraction": frac}
@@ -198,9 +214,16 @@ class PosesOptions:
     solution by a median 0.35 deg / 0.6% (1024), 0.55 deg / 1.0% (800) and 0.72 deg / 1.5% (640). 1024 is
     the fastest size that stays within the project's own accuracy bar (0.5 deg, 1%) of full resolution.
     8192 features is COLMAP's default and rarely binds at 1024 px (4096 was no faster).
+    guided: exhaustive matching (unordered photo sets) is COLMAP's guided matching: a pair whose geometry
+    passed verification is matched again under that geometry, which keeps matches the ratio test threw
+    away. The lowest views of the rendered thin scene, 24-29 degrees from their nearest views, register
+    only with it (benchmarks/poses_accuracy.py). Sequences (frames of a walk) are never guided: on the
+    beer walk it added 24% to the time and points on the repeating floor tiles that pulled the near bound
+    from 2.5 to 0.66 units, and neighbouring frames need no help.
     """
 
     matcher: str = "auto"  # auto | exhaustive | sequential
+    guided: bool = True
     max_size: int = 1024
     max_features: int = 8192
     single_camera: bool = True
@@ -468,11 +491,11 @@ def _sfm(photos: list[Photo], common: dict, work: Path, stages: _Stages, opts: P
             **common, "max_size": opts.max_size, "max_features": opts.max_features,
             "camera_model": camera_model, "single_camera": opts.single_camera}, work, n))
         stages.mark("features", key, res)
-    key = stages.key(key, opts.matcher, opts.overlap)
+    key = stages.key(key, opts.matcher, opts.overlap, opts.guided)
     matched = stages.finished("match", key)
     if matched is None:
         matched = _timed(times, "match", lambda: _run_child("match", {
-            **common, "matcher": opts.matcher, "overlap": opts.overlap, "min_inliers": 15,
+            **common, "matcher": opts.matcher, "overlap": opts.overlap, "guided": opts.guided, "min_inliers": 15,
             "sequence_fraction": SEQUENCE_FRACTION}, work, n))
         stages.mark("match", key, matched)
     key = stages.key(key, opts.seed, INIT_MIN_TRI_ANGLE, UNRELIABLE_ERROR_RATIO)

@@ -5,7 +5,9 @@ checker whose cells are about 3 pixels, and a ball with a dense small-scale dead
 The checker is tinted by large dead-leaves patches: a plain checker around a 12-fold symmetric cage
 looks the same from many sides, and structure-from-motion folded the rig onto itself
 (benchmarks/poses_accuracy.py). The base is a drum whose side carries a coarse dead-leaves band: on a
-thin slab the lowest views (10-15 degrees up) saw too little texture for SIFT to place them.
+thin slab the lowest views (10-15 degrees up) saw too little texture for SIFT to place them. Each rod
+has its own colour: twelve identical rods gave the lowest views matches to the wrong rods, which placed
+them 2-5 degrees off.
 """
 
 from __future__ import annotations
@@ -23,14 +25,18 @@ CAGE_RADIUS, CAGE_BOTTOM, CAGE_TOP = 0.55, -0.5, 0.45
 BASE_BOTTOM = -0.8  # a drum 0.3 deep: its textured side is what the lowest views see (poses_accuracy.py)
 
 
+ROD_COLOURS = common.random_colours(np.random.default_rng(24), N_RODS)  # (N_RODS, 3): see the docstring
+
+
 def _rods() -> dict:
     """Vertical rods, diagonal wires and a thin antenna, as Mitsuba cylinder dicts sharing one BSDF."""
     shapes, mat = {}, {"type": "ref", "id": "rod_mat"}
     for k in range(N_RODS):
         a = 2 * math.pi * k / N_RODS
         x, y = CAGE_RADIUS * math.cos(a), CAGE_RADIUS * math.sin(a)
+        colour = {"type": "diffuse", "reflectance": {"type": "rgb", "value": ROD_COLOURS[k].tolist()}}
         shapes[f"rod{k}"] = {"type": "cylinder", "p0": [x, y, CAGE_BOTTOM], "p1": [x, y, CAGE_TOP],
-                             "radius": ROD_RADIUS, "bsdf": mat}
+                             "radius": ROD_RADIUS, "bsdf": {"type": "twosided", "bsdf": colour}}
         b = a + 2 * math.pi / N_RODS  # a wire from this rod's foot to the next rod's top
         shapes[f"wire{k}"] = {"type": "cylinder", "p0": [x, y, CAGE_BOTTOM],
                               "p1": [CAGE_RADIUS * math.cos(b), CAGE_RADIUS * math.sin(b), CAGE_TOP],

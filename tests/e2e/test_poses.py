@@ -121,6 +121,22 @@ def test_rerun_reuses_stages_and_force_restarts(poses_run):
     forced = colmap.run_poses(photos, scene, replace(opts, force=True))
     assert [s for s, _ in forced.stage_seconds] == ["read", "features", "match", "map", "undistort", "write"]
     assert len(forced.names) == 8
+    exhaustive = replace(opts, matcher="exhaustive")  # guided by default
+    assert [s for s, _ in colmap.run_poses(photos, scene, exhaustive).stage_seconds][1] == "match"
+    guided = verified_inliers(scene)
+    unguided = colmap.run_poses(photos, scene, replace(exhaustive, guided=False))
+    assert [s for s, _ in unguided.stage_seconds] == ["read", "match", "map", "undistort", "write"]
+    assert len(unguided.names) == 8
+    plain = verified_inliers(scene)  # every pair matched again, unguided: no pair more, fewer matches kept
+    assert set(plain) <= set(guided) and sum(plain.values()) < sum(guided.values())
+
+def verified_inliers(scene: Path) -> dict[int, int]:
+    """pair id -> inlier matches of every verified pair in the scene's COLMAP database (sqlite, no pycolmap)."""
+    import sqlite3
+    from contextlib import closing
+
+    with closing(sqlite3.connect(scene / "colmap" / "database.db")) as db:
+        return {pid: n for pid, n in db.execute("select pair_id, rows from two_view_geometries where rows > 0")}
 
 
 def test_bad_inputs_fail_before_any_work(tmp_path):
