@@ -16,8 +16,10 @@ has photos from opposite sides that look alike; any matcher that pairs far-apart
 COLMAP's sequential default with ``quadratic_overlap``, which pairs i with i+2^k) lets those false pairs
 fold the model (beer: a 169-175 degree jump between consecutive frames). Frames of a walk or video only
 need their neighbours, so ``auto`` first matches each photo with its next ``overlap`` (10) photos by
-name, no quadratic jumps; if at least 80% of consecutive photos then match each other the set is a
-sequence and that is all, else (an unordered photo set) exhaustive matching is added. Loop detection
+name, no quadratic jumps; if at least 80% of consecutive photos then match each other, and for at
+least half the photos the best match is the next or previous photo (``sequence_evidence``: photos that
+all overlap, views inside a room, pass the first test in any order), the set is a sequence and that is
+all, else (an unordered photo set) exhaustive matching is added, guided (``PosesOptions.guided``). Loop detection
 would need a vocabulary-tree file that is not available offline. A finished model whose consecutive
 photos turn more than 60 degrees, in a set that behaves like a sequence, gets a warning.
 
@@ -49,7 +51,8 @@ FEW_PHOTOS_WARNING = 20  # fewer registered than this: a warning, NeRF-style fit
 FOLD_DEG = 60.0  # consecutive frames of a walk or a video never turn this much
 INIT_MIN_TRI_ANGLE = 4.0  # degrees; LLFF's value (COLMAP's default 16 fails on hand-held walks)
 UNRELIABLE_ERROR_RATIO = 3.0  # see _drop_unreliable
-SEQUENCE_FRACTION = 0.8  # this share of consecutive photos matching each other makes the set a sequence
+SEQUENCE_FRACTION = 0.8  # this share of consecutive photos matching each other ...
+NEIGHBOUR_FRACTION = 0.5  # ... and this share best matching the next or previous one: a sequence
 DOWNSCALES = (2, 4, 8)
 
 
@@ -72,22 +75,46 @@ def _sfm_features(a: dict) -> dict:
     return {}
 
 
-def _consecutive_pairs_verified(database: str, names: list[str], min_inliers: int) -> float:
-    """Fraction of consecutive photos (name order) whose pair passed geometric verification."""
+def sequence_evidence(n: int, inliers: dict[tuple[int, int], int], min_inliers: int, window: int):
+    """How much photos 0..n-1 (name order) behave like frames of a walk: (share of consecutive pairs with
+    at least ``min_inliers`` verified inliers, share of photos whose best-matching photo within ``window``
+    places is an immediate neighbour). ``inliers``: (i, j), i < j -> verified inliers; missing pairs count 0.
+
+    The first alone mistakes an unordered set whose photos all overlap (views inside a room) for a walk;
+    the second tells them apart: in a walk the next frame is the closest view (beer: 99% of photos), in
+    an unordered set one of the ~2 x window candidates by chance (a rendered set: 10%).
+    """
+    if n < 2:
+        return 0.0, 0.0
+    consecutive = sum(inliers.get((i, i + 1), 0) >= min_inliers for i in range(n - 1)) / (n - 1)
+    best_is_neighbour = 0
+    for i in range(n):
+        near = [j for j in range(max(0, i - window), min(n, i + window + 1)) if j != i]
+        best = max(near, key=lambda j: inliers.get((min(i, j), max(i, j)), 0))
+        best_is_neighbour += abs(best - i) == 1
+    return consecutive, best_is_neighbour / n
+
+
+def _sequence_evidence(database: str, names: list[str], min_inliers: int, window: int):
+    """``sequence_evidence`` of the verified pairs in a COLMAP database (photos in ``names`` order)."""
     import pycolmap
 
     db = pycolmap.Database.open(database)
     try:
-        id_of = {im.name: im.image_id for im in db.read_all_images()}
-        pair_ids, inliers = db.read_two_view_geometry_num_inliers()
-        good = set()
-        for pid, n in zip(pair_ids, inliers):
-            if n >= min_inliers:
-                good.add(tuple(sorted(pycolmap.pair_id_to_image_pair(pid))))
+        index = {im.image_id: names.index(im.name) for im in db.read_all_images()}
+        pair_ids, counts = db.read_two_view_geometry_num_inliers()
+        inliers = {}
+        for pid, k in zip(pair_ids, counts):
+            i, j = sorted(index[a] for a in pycolmap.pair_id_to_image_pair(pid))
+            inliers[(i, j)] = int(k)
     finally:
         db.close()
-    pairs = [tuple(sorted((id_of[a], id_of[b]))) for a, b in zip(names[:-1], names[1:])]
-    return sum(p in good for p in pairs) / max(len(pairs), 1)
+    return sequence_evidence(len(names), inliers, min_inliers, window)
+
+
+def is_sequence(consecutive: float, neighbour: float) -> bool:
+    """Whether photos with this ``sequence_evidence`` are frames of a walk or a video."""
+    return consecutive >= SEQUENCE_FRACTION and neighbour >= NEIGHBOUR_FRACTION
 
 
 def _clear_matches(database: str) -> None:
@@ -116,17 +143,18 @@ def _sfm_match(a: dict) -> dict:
         pairing.overlap = a["overlap"]
         pairing.quadratic_overlap = False
         pycolmap.match_sequential(a["database"], matching_options=matching, pairing_options=pairing)
-        frac = _consecutive_pairs_verified(a["database"], a["names"], a["min_inliers"])
         if used == "auto":
-            used = "sequential" if frac >= a["sequence_fraction"] else "exhaustive"
-            print(f"RADIANCE consecutive photos matched: {frac:.0%} -> {used}", file=sys.stderr, flush=True)
+            consecutive, neighbour = _sequence_evidence(a["database"], a["names"], a["min_inliers"], a["overlap"])
+            used = "sequential" if is_sequence(consecutive, neighbour) else "exhaustive"
+            print(f"RADIANCE consecutive photos matched: {consecutive:.0%}, best match the next or previous "
+                  f"photo: {neighbour:.0%} -> {used}", file=sys.stderr, flush=True)
     if used == "exhaustive":  # unguided, the pairs already matched above are skipped by COLMAP
         if a["guided"]:  # guided: every pair again, each under its verified geometry (PosesOptions.guided)
             _clear_matches(a["database"])
             matching.guided_matching = True
         pycolmap.match_exhaustive(a["database"], matching_options=matching)
-    frac = _consecutive_pairs_verified(a["database"], a["names"], a["min_inliers"])
-    return {"matcher": used, "sequence_fraction": frac}
+    consecutive, neighbour = _sequence_evidence(a["database"], a["names"], a["min_inliers"], a["overlap"])
+    return {"matcher": used, "sequence_fraction": consecutive, "neighbour_fraction": neighbour}
 
 
 def _sfm_map(a: dict) -> dict:
@@ -254,11 +282,12 @@ class PosesResult:
     in_place: bool = False  # photos were SCENE/images itself (scripts/imgs2poses.py): left untouched
     sequence_fraction: float = 0.0  # share of consecutive photos (by name) that matched each other
     dropped: tuple[str, ...] = ()  # placed on too little, badly fitting evidence: left out as unreliable
+    neighbour_fraction: float = 0.0  # share of photos whose best match is the next or previous photo
 
     @property
     def is_sequence(self) -> bool:
         """Whether the photos behave like frames of a walk or video (consecutive ones overlap)."""
-        return self.sequence_fraction >= SEQUENCE_FRACTION
+        return is_sequence(self.sequence_fraction, self.neighbour_fraction)
 
     def folds(self) -> list[tuple[str, str, float]]:
         """(photo, next photo, degrees) for every consecutive turn above FOLD_DEG."""
@@ -468,7 +497,8 @@ def run_poses(photos_dir, scene, opts: PosesOptions = PosesOptions()) -> PosesRe
                        tuple(n for n in names if n not in registered), tuple(o for o in others if o),
                        matched["matcher"], int(len(model.points)), float(best["reproj"]), rows[:, 15:17].copy(),
                        consecutive_rotation_jumps(model.cameras), tuple(times), in_place,
-                       float(matched.get("sequence_fraction", 0.0)), tuple(mapped.get("dropped", ())))
+                       float(matched.get("sequence_fraction", 0.0)), tuple(mapped.get("dropped", ())),
+                       float(matched.get("neighbour_fraction", 0.0)))
 
 
 def _sfm(photos: list[Photo], common: dict, work: Path, stages: _Stages, opts: PosesOptions, in_place: bool,
@@ -491,12 +521,12 @@ def _sfm(photos: list[Photo], common: dict, work: Path, stages: _Stages, opts: P
             **common, "max_size": opts.max_size, "max_features": opts.max_features,
             "camera_model": camera_model, "single_camera": opts.single_camera}, work, n))
         stages.mark("features", key, res)
-    key = stages.key(key, opts.matcher, opts.overlap, opts.guided)
+    key = stages.key(key, opts.matcher, opts.overlap, opts.guided, SEQUENCE_FRACTION, NEIGHBOUR_FRACTION)
     matched = stages.finished("match", key)
     if matched is None:
         matched = _timed(times, "match", lambda: _run_child("match", {
-            **common, "matcher": opts.matcher, "overlap": opts.overlap, "guided": opts.guided, "min_inliers": 15,
-            "sequence_fraction": SEQUENCE_FRACTION}, work, n))
+            **common, "matcher": opts.matcher, "overlap": opts.overlap, "guided": opts.guided, "min_inliers": 15},
+            work, n))
         stages.mark("match", key, matched)
     key = stages.key(key, opts.seed, INIT_MIN_TRI_ANGLE, UNRELIABLE_ERROR_RATIO)
     mapped = stages.finished("map", key)

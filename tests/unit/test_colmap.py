@@ -233,13 +233,13 @@ def test_pose_errors_alignment_ignores_one_misplaced_camera():
     assert rot[4] > 10 and centre[4] > 1
 
 
-def _result(jumps, fraction, matcher="sequential"):
+def _result(jumps, fraction, matcher="sequential", neighbour=1.0):
     from pathlib import Path
 
     names = tuple(f"{k:04d}.jpg" for k in range(len(jumps) + 1))
     return colmap.PosesResult(Path("scene"), len(names), (), (), names, (), (), matcher, 100, 0.5,
                               np.ones((len(names), 2)), np.asarray(jumps, dtype=float), (("map", 1.0),),
-                              sequence_fraction=fraction)
+                              sequence_fraction=fraction, neighbour_fraction=neighbour)
 
 
 def test_summary_warns_of_folds_only_in_sequences():
@@ -249,4 +249,22 @@ def test_summary_warns_of_folds_only_in_sequences():
     assert "warning: 0001.jpg -> 0002.jpg turns 175 deg" in text and "--matcher sequential" in text
     unordered = _result([9.0, 175.0, 8.0] + [9.0] * 20, fraction=0.3, matcher="exhaustive")
     assert "turns" not in colmap.format_summary(unordered)
+    all_overlapping = _result([9.0, 175.0, 8.0] + [9.0] * 20, fraction=1.0, matcher="exhaustive", neighbour=0.1)
+    assert "turns" not in colmap.format_summary(all_overlapping)
     assert "warning" not in colmap.format_summary(_result([9.0] * 23, fraction=1.0))
+
+
+def test_sequence_evidence_tells_a_walk_from_photos_that_all_overlap():
+    n, rng = 40, np.random.default_rng(0)
+    # a walk: inliers fall with the distance between frames
+    walk = {(i, j): int(300 / (j - i)) for i in range(n) for j in range(i + 1, min(n, i + 11))}
+    consecutive, neighbour = colmap.sequence_evidence(n, walk, 15, 10)
+    assert consecutive == 1.0 and neighbour == 1.0 and colmap.is_sequence(consecutive, neighbour)
+    # unordered views that all overlap (inside a room): every pair verified, inliers unrelated to names
+    room = {(i, j): int(rng.integers(50, 300)) for i in range(n) for j in range(i + 1, n)}
+    consecutive, neighbour = colmap.sequence_evidence(n, room, 15, 10)
+    assert consecutive == 1.0 and neighbour < 0.3 and not colmap.is_sequence(consecutive, neighbour)
+    # an unordered set of an object: few consecutive pairs match
+    sparse = {k: v for k, v in room.items() if rng.random() < 0.3}
+    assert not colmap.is_sequence(*colmap.sequence_evidence(n, sparse, 15, 10))
+    assert colmap.sequence_evidence(1, {}, 15, 10) == (0.0, 0.0)
