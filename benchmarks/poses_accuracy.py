@@ -23,6 +23,16 @@ deg / 0.219%) and, with the band's discs coarser (r 8-160 texture px, the scene 
 0.238%): still FAIL. The two left out, train_003 and train_020, stand 10.8 and 11.4 deg up with their
 nearest views 24.5 and 15.4 deg away; with the unreliable-view rule off the mapper itself left out
 train_003, train_011 and train_020 (57/60), so it is placement, not the rule, that fails there.
+Then (2026-12-16, --spp 16, each from a fresh render): with the rule off the mapper placed all 60 but
+train_003 5.4 deg and train_020 3.7 deg off: twelve identical rods matched the wrong rods. Each rod its
+own colour (the scene now): 58/60, with the rule off 60/60 and the worst 1.6 deg off; COLMAP's guided
+matching for exhaustive sets (the default now): 60/60, worst 0.9 deg. The whole benchmark on that code:
+table 60/60 0.121 deg / 0.279% (max 0.454 deg), glossy 60/60 0.122 deg / 0.277%, thin 60/60 0.104 deg /
+0.228% (max 0.890 deg), all PASS; room 59/60 with one view 55 deg off: FAIL, because its views all see
+the room, so 92% of consecutive (random) photos matched and the set was taken for a walk (sequential
+matching). With the neighbour test (radiance.colmap.sequence_evidence: in a walk the next photo is the
+best match; here it was for 10% of the photos) room goes exhaustive: 60/60, 0.034 deg / 0.077% (max
+0.215 deg), PASS, but matching took 400 s (guided, 1770 pairs that all overlap) against 30 s before.
 """
 
 from __future__ import annotations

@@ -245,7 +245,9 @@ class PosesOptions:
     guided: exhaustive matching (unordered photo sets) is COLMAP's guided matching: a pair whose geometry
     passed verification is matched again under that geometry, which keeps matches the ratio test threw
     away. The lowest views of the rendered thin scene, 24-29 degrees from their nearest views, register
-    only with it (benchmarks/poses_accuracy.py). Sequences (frames of a walk) are never guided: on the
+    only with it (benchmarks/poses_accuracy.py). The price, on the rendered table (60 views, all register
+    either way): matching 79 s against 42 s, median error 0.12 deg / 0.28% against 0.06 deg / 0.13% (looser
+    matches: 0.78 against 0.35 px reprojection error). Sequences (frames of a walk) are never guided: on the
     beer walk it added 24% to the time and points on the repeating floor tiles that pulled the near bound
     from 2.5 to 0.66 units, and neighbouring frames need no help.
     """
