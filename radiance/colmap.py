@@ -19,8 +19,8 @@ need their neighbours, so ``auto`` first matches each photo with its next ``over
 name, no quadratic jumps; if at least 80% of consecutive photos then match each other, and for at
 least half the photos the best match is the next or previous photo (``sequence_evidence``: photos that
 all overlap, views inside a room, pass the first test in any order), the set is a sequence and that is
-all, else (an unordered photo set) exhaustive matching is added, guided (``PosesOptions.guided``). Loop detection
-would need a vocabulary-tree file that is not available offline. A finished model whose consecutive
+all, else (an unordered photo set) guided exhaustive matching is added (``PosesOptions.guided``). Loop
+detection would need a vocabulary-tree file that is not available offline. A finished model whose consecutive
 photos turn more than 60 degrees, in a set that behaves like a sequence, gets a warning.
 
 Bad photos. Fewer than 5 photos, an empty or missing folder, or an unwritable output fail before any

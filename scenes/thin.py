@@ -23,13 +23,11 @@ ROD_RADIUS = 0.015  # about 2 px wide at 200 px and 4 world units away (pixel fo
 WIRE_RADIUS = 0.004  # under a pixel: coverage, not shape, is what the renders show
 CAGE_RADIUS, CAGE_BOTTOM, CAGE_TOP = 0.55, -0.5, 0.45
 BASE_BOTTOM = -0.8  # a drum 0.3 deep: its textured side is what the lowest views see (poses_accuracy.py)
-
-
-ROD_COLOURS = common.random_colours(np.random.default_rng(24), N_RODS)  # (N_RODS, 3): see the docstring
+ROD_COLOURS = common.random_colours(np.random.default_rng(24), N_RODS)  # (N_RODS, 3) sRGB: see the docstring
 
 
 def _rods() -> dict:
-    """Vertical rods, diagonal wires and a thin antenna, as Mitsuba cylinder dicts sharing one BSDF."""
+    """Vertical rods (each its own colour), diagonal wires and a thin antenna, as Mitsuba cylinder dicts."""
     shapes, mat = {}, {"type": "ref", "id": "rod_mat"}
     for k in range(N_RODS):
         a = 2 * math.pi * k / N_RODS
