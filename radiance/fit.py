@@ -302,12 +302,12 @@ def save_checkpoint(path: Path, field: Field, opt: Adam, epoch: int, step: int, 
             arrays[key] = np.asarray(value)
     arrays.update(epoch=np.array(epoch), step=np.array(step), elapsed_s=np.array(elapsed_s))
     odd = sorted(k for k, a in arrays.items() if a.dtype.kind not in "biuf")
-    if odd:  # np.savez would pickle them, and load_checkpoint (allow_pickle=False) could not read them back
+    if odd:  # refused before the file is opened (np.savez's allow_pickle=False would leave a partial temp file)
         raise TypeError(f"checkpoint entries {', '.join(odd)} are not numeric arrays; checkpoints hold plain arrays only")
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(f".{path.name}.tmp")
     with open(tmp, "wb") as fh:
-        np.savez(fh, **arrays)
+        np.savez(fh, allow_pickle=False, **arrays)
     os.replace(tmp, path)
 
 

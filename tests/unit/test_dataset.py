@@ -41,7 +41,7 @@ def make_llff(root: Path, n: int = 10, w: int = W, h: int = H) -> list[Camera]:
     for i in range(n):
         write_png(root / "images" / f"{i:03d}.png", pixels(i, w, h))
     rows = [camera.to_llff_row(c, 1 + i / 10, 6 + i) for i, c in enumerate(cams)]
-    np.save(root / "poses_bounds.npy", np.stack(rows))
+    np.save(root / "poses_bounds.npy", np.stack(rows), allow_pickle=False)
     return cams
 
 
@@ -71,7 +71,8 @@ def make_synth(root: Path, n_train: int = 5, n_test: int = 3) -> tuple[list[Came
     (root / "manifest.json").write_text(json.dumps(manifest))
     meta = camera.to_transforms(cams, [f"images/{m}.png" for m in names])
     (root / "transforms.json").write_text(json.dumps(meta))
-    np.save(root / "poses_bounds.npy", np.stack([camera.to_llff_row(c, 2.0, 6.0 + i) for i, c in enumerate(cams)]))
+    rows = np.stack([camera.to_llff_row(c, 2.0, 6.0 + i) for i, c in enumerate(cams)])
+    np.save(root / "poses_bounds.npy", rows, allow_pickle=False)
     return cams, names
 
 
@@ -205,7 +206,7 @@ def test_colmap_model_loads_pinhole_cameras_and_point_bounds(tmp_path):
 
 def test_pinhole_colmap_model_is_preferred_over_transforms_and_llff(tmp_path):
     make_colmap(tmp_path, sparse="sparse")  # undistortion writes sparse/ without 0/
-    np.save(tmp_path / "poses_bounds.npy", np.zeros((1, 17)))
+    np.save(tmp_path / "poses_bounds.npy", np.zeros((1, 17)), allow_pickle=False)
     (tmp_path / "transforms.json").write_text("{}")
     assert load_dataset(tmp_path).format == "colmap"
 

@@ -32,7 +32,7 @@ def test_nan_llff_row_is_named(tmp_path):
     make_llff(tmp_path)
     rows = np.load(tmp_path / "poses_bounds.npy", allow_pickle=False)
     rows[3, 5] = np.nan
-    np.save(tmp_path / "poses_bounds.npy", rows)
+    np.save(tmp_path / "poses_bounds.npy", rows, allow_pickle=False)
     message = load_error(tmp_path)
     assert "poses_bounds.npy" in message and "row 3" in message and "NaN" in message
 
@@ -67,7 +67,7 @@ def test_images_of_different_sizes_are_named(tmp_path):
 
 
 def test_missing_images_folder(tmp_path):
-    np.save(tmp_path / "poses_bounds.npy", np.zeros((2, 17)))
+    np.save(tmp_path / "poses_bounds.npy", np.zeros((2, 17)), allow_pickle=False)
     assert "images" in load_error(tmp_path)
 
 
@@ -120,7 +120,8 @@ def test_single_image_leaves_nothing_to_train_on(tmp_path):
 def test_info_exits_2_with_one_line_on_bad_data_and_0_on_good(tmp_path, capsys):
     make_llff(tmp_path / "good")
     (tmp_path / "bad").mkdir()
-    np.save(tmp_path / "bad" / "poses_bounds.npy", np.stack([camera.to_llff_row(make_cameras(1)[0], 1, 2)]))
+    np.save(tmp_path / "bad" / "poses_bounds.npy", np.stack([camera.to_llff_row(make_cameras(1)[0], 1, 2)]),
+            allow_pickle=False)
     assert cli.main(["info", str(tmp_path / "bad")]) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "images" in err

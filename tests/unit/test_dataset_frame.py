@@ -84,7 +84,8 @@ def forward_dataset(tmp_path):
     rng = np.random.default_rng(0)
     cams = [Camera(camera.look_at([rng.uniform(-0.3, 0.3), 0, rng.uniform(-0.2, 0.2)], [0, 5, 0]), 15.0, 15.0,
                    8.5, 6.5, 17, 13) for _ in range(9)]
-    np.save(tmp_path / "poses_bounds.npy", np.stack([camera.to_llff_row(c, 2.0, 8.0) for c in cams]))
+    np.save(tmp_path / "poses_bounds.npy", np.stack([camera.to_llff_row(c, 2.0, 8.0) for c in cams]),
+            allow_pickle=False)
     return load_dataset(tmp_path)
 
 
