@@ -75,7 +75,8 @@ def _sfm_features(a: dict) -> dict:
     return {}
 
 
-def sequence_evidence(n: int, inliers: dict[tuple[int, int], int], min_inliers: int, window: int):
+def sequence_evidence(n: int, inliers: dict[tuple[int, int], int], min_inliers: int,
+                      window: int) -> tuple[float, float]:
     """How much photos 0..n-1 (name order) behave like frames of a walk: (share of consecutive pairs with
     at least ``min_inliers`` verified inliers, share of photos whose best-matching photo within ``window``
     places is an immediate neighbour). ``inliers``: (i, j), i < j -> verified inliers; missing pairs count 0.
