@@ -26,7 +26,7 @@ def _cmd_info(args) -> int:
         for key, value in backend.describe().items():
             print(f"{key:13s} {value}")
         return 0
-    from radiance import dataset
+    from radiance.data import dataset
 
     print(dataset.describe(args.data))
     return 0
@@ -90,7 +90,7 @@ def _add_poses(sub):
 def _cmd_poses(args) -> int:
     from dataclasses import replace
 
-    from radiance import colmap
+    from radiance.poses import sfm as colmap
 
     opts = replace(colmap.PosesOptions(), matcher=args.matcher, single_camera=args.single_camera,
                    guided=args.guided, force=args.force)
@@ -245,8 +245,8 @@ def _cmd_fit(args) -> int:
     cfg = _fit_config(args)
     run_dir = Path(args.resume or args.out)
     backend.use_variant(cfg.device)
-    from radiance.dataset import load_dataset
-    from radiance.fit import fit, latest_epoch, outer_resolution, uses_ndc
+    from radiance.data.dataset import load_dataset
+    from radiance.train.fit import fit, latest_epoch, outer_resolution, uses_ndc
     from radiance.frame import describe as frame_text
 
     if args.resume and cfg.fit.epochs < latest_epoch(run_dir):
@@ -284,7 +284,7 @@ def _cmd_render(args) -> int:
     from radiance import backend
 
     backend.use_variant(args.device or "cpu")
-    from radiance.evaluate import render_run
+    from radiance.render.views import render_run
 
     check_writable(Path(args.run))
     out = render_run(args.run, epoch=args.epoch, orbit=args.orbit, frames=args.frames,
@@ -336,7 +336,7 @@ def _add_report(sub):
 
 
 def _cmd_report(args) -> int:
-    from radiance.report import write_report
+    from radiance.report.build import write_report
 
     html, md = write_report(args.source, args.out)
     print(f"report written to {html} (Markdown: {md})")

@@ -75,7 +75,7 @@ def fit_model(data: Path, model: str, run_dir: Path, epochs: int, budget: float 
     wall = time.perf_counter() - t0
     if proc.returncode != 0:
         raise InputError(f"fitting {model} into {run_dir} failed (exit {proc.returncode}); see its message above")
-    from radiance.fit import read_metrics
+    from radiance.train.fit import read_metrics
 
     records = read_metrics(run_dir)
     stopped = bool(budget) and bool(records) and (records[-1].epoch < epochs or records[-1].epoch_fraction < 1)
@@ -84,7 +84,7 @@ def fit_model(data: Path, model: str, run_dir: Path, epochs: int, budget: float 
 
 def model_summary(run: ModelRun, epochs: list[int]) -> dict:
     """JSON-ready figures of one run: metrics at the requested epochs (None when not reached) and the end."""
-    from radiance.fit import read_metrics
+    from radiance.train.fit import read_metrics
 
     records = read_metrics(Path(run.run_dir))
     whole = {r.epoch: r for r in records if r.epoch_fraction >= 1}
@@ -161,9 +161,9 @@ def side_by_side(path: Path, runs: dict[str, dict]) -> str:
     """Truth and each model's render of the first held-out view, left to right, as one PNG; its name."""
     import imageio.v3 as iio
 
-    from radiance import fit
-    from radiance.evaluate import to_uint8
-    from radiance.render import render_image
+    from radiance.train import fit
+    from radiance.render.views import to_uint8
+    from radiance.field.volume import render_image
 
     first = next(iter(runs.values()))
     cfg, dataset = fit.load_run(Path(first["run_dir"]))
@@ -190,7 +190,7 @@ def compare(data, models: list[str], out, epochs: list[int], budget: float | Non
     flags: extra ``radiance fit`` flags per model name.
     """
     out, data = Path(out), Path(data).resolve()
-    from radiance.fit import latest_epoch
+    from radiance.train.fit import latest_epoch
 
     for model in models:
         if latest_epoch(out / model):

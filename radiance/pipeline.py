@@ -109,7 +109,7 @@ class RunOptions:
 
 
 def poses_stage(o: RunOptions) -> Stage:
-    from radiance.colmap import list_photo_files
+    from radiance.poses.sfm import list_photo_files
 
     photos, _ = list_photo_files(o.photos)  # InputError (one line) for a missing or empty folder
     outs = [o.scene / "sparse" / "0" / f for f in ("cameras.bin", "images.bin", "points3D.bin")]

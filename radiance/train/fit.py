@@ -29,12 +29,12 @@ from tqdm import tqdm
 
 from radiance import frame
 from radiance.config import AUTO_DISTORTION, AUTO_ENTROPY, AUTO_GRID_RES_MAX, AUTO_START_FRACTION, RunConfig
-from radiance.dataset import Dataset
+from radiance.data.dataset import Dataset
 from radiance.errors import InputError
-from radiance.evaluate import psnr, ssim
-from radiance.field import MLP_KEY, VoxelField
-from radiance.nerf import COARSE_KEY, FINE_KEY, MlpField
-from radiance.render import RayOutput, camera_rays, render_image, sigmoid, to_rays
+from radiance.render.views import psnr, ssim
+from radiance.field.grid import MLP_KEY, VoxelField
+from radiance.field.nerf import COARSE_KEY, FINE_KEY, MlpField
+from radiance.field.volume import RayOutput, camera_rays, render_image, sigmoid, to_rays
 
 GRID_KEYS = ("density", "features", "outer_density", "outer_features")
 EXTRA_KEYS = ("background", "exposure")  # optimised beside the field, saved as plain arrays
@@ -360,7 +360,7 @@ def latest_epoch(run_dir: Path) -> int:
 
 def load_run(run_dir: Path) -> tuple[RunConfig, Dataset]:
     """A run's config and its dataset (as the fit saw it); InputError when either is missing or bad."""
-    from radiance.dataset import load_dataset
+    from radiance.data.dataset import load_dataset
 
     cfg = RunConfig.load(Path(run_dir) / "config.json")
     return cfg, load_dataset(cfg.data, downscale=cfg.downscale, holdout_every=cfg.holdout_every,

@@ -1,10 +1,10 @@
 """Photos -> pycolmap -> a posed scene folder: the only module that runs COLMAP.
 
-Reading the finished model and the pose math on it live in ``radiance.colmap_model`` (pure Python +
+Reading the finished model and the pose math on it live in ``radiance.poses.model`` (pure Python +
 numpy, never pycolmap, so loaders can import it).
 
 ``run_poses`` (``radiance poses PHOTOS --out SCENE``) runs structure-from-motion. Every pycolmap call runs
-in a child process (``python -m radiance.colmap STAGE ...``): glog's hundreds of lines go to
+in a child process (``python -m radiance.poses.sfm STAGE ...``): glog's hundreds of lines go to
 SCENE/colmap/log.txt, a crash cannot take the user's process down, and the Pillow-after-pycolmap heap
 trap (TRAPS.md) never reaches the user's PNG writes. Stages: read (decode every photo; EXIF orientation
 applied in a working copy, truncated files skipped by name), features (SIFT, one shared SIMPLE_RADIAL
@@ -40,9 +40,9 @@ from pathlib import Path
 import PIL.Image  # noqa: F401  (TRAPS: Pillow must be imported before pycolmap, or the next PNG write aborts)
 import numpy as np
 
-from radiance.colmap_model import SparseModel, consecutive_rotation_jumps, llff_poses_bounds, load_sparse_model
+from radiance.poses.model import SparseModel, consecutive_rotation_jumps, llff_poses_bounds, load_sparse_model
 from radiance.errors import InputError
-from radiance.photos import (MIN_PHOTOS, Photo, check_sizes, check_writable, list_photo_files, open_photo,
+from radiance.poses.photos import (MIN_PHOTOS, Photo, check_sizes, check_writable, list_photo_files, open_photo,
                              stage_working_copy)
 
 
@@ -57,7 +57,7 @@ DOWNSCALES = (2, 4, 8)
 
 
 # ---------------------------------------------------------------- SfM stages (run in a child process)
-# Each runs inside `python -m radiance.colmap STAGE ARGS.json`, so pycolmap's glog lines and any crash
+# Each runs inside `python -m radiance.poses.sfm STAGE ARGS.json`, so pycolmap's glog lines and any crash
 # stay out of the user's process (and the Pillow/pycolmap heap trap never meets the user's PNG writes).
 
 def _sfm_features(a: dict) -> dict:
@@ -222,7 +222,7 @@ SFM_STAGES = {"features": _sfm_features, "match": _sfm_match, "map": _sfm_map, "
 
 
 def _child_main(argv: list[str]) -> int:
-    """Entry of the SfM child: ``python -m radiance.colmap STAGE ARGS.json RESULT.json``."""
+    """Entry of the SfM child: ``python -m radiance.poses.sfm STAGE ARGS.json RESULT.json``."""
     import json
 
     stage, args_path, result_path = argv
@@ -339,7 +339,7 @@ def _run_child(stage: str, args: dict, work: Path, total: int) -> dict:
     args_path.write_text(json.dumps(args))
     result_path.unlink(missing_ok=True)
     log_path = work / "log.txt"
-    cmd = [sys.executable, "-m", "radiance.colmap", stage, str(args_path), str(result_path)]
+    cmd = [sys.executable, "-m", "radiance.poses.sfm", stage, str(args_path), str(result_path)]
     tail: list[str] = []
     with open(log_path, "a") as log, _bar(total, LABELS[stage]) as bar:
         log.write(f"==== {stage}\n")

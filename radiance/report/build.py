@@ -28,9 +28,9 @@ from pathlib import Path
 
 import numpy as np
 
-from radiance import report_figures as figures
+from radiance.report import figures
 from radiance.errors import InputError
-from radiance.report_page import Contents, Image, Para, Row, Section, Table, to_html, to_markdown
+from radiance.report.page import Contents, Image, Para, Row, Section, Table, to_html, to_markdown
 
 
 class Assets:
@@ -109,7 +109,7 @@ def read_run(folder: Path, label: str = "") -> RunFiles:
 
 def load_data(run: RunFiles):
     """The run's dataset as the fit saw it (radiance.dataset.Dataset), or None when it cannot be read."""
-    from radiance.dataset import load_dataset
+    from radiance.data.dataset import load_dataset
 
     frame = run.config.get("frame") or {}
     try:
@@ -143,7 +143,7 @@ def read_poses(scene: Path) -> PosesFiles | None:
     Registration details need colmap/stages.json and features.args.json (``radiance poses`` writes both);
     without them only the model's own photos and points are known.
     """
-    from radiance.colmap_model import load_sparse_model
+    from radiance.poses.model import load_sparse_model
 
     scene = Path(scene)
     try:

@@ -32,8 +32,8 @@ import numpy as np
 from scipy.ndimage import maximum_filter
 
 from radiance.config import FieldConfig
-from radiance.mlp import MLP
-from radiance.render import (RayOutput, binary_entropy, composite_weights, distortion, march, march_unbounded,
+from radiance.field.mlp import MLP
+from radiance.field.volume import (RayOutput, binary_entropy, composite_weights, distortion, march, march_unbounded,
                              ndc_rays, ray_sum, sigmoid, softplus, world_t)
 
 MLP_KEY = "mlp.weights"

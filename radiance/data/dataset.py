@@ -35,7 +35,7 @@ import PIL.ImageOps
 
 from radiance.camera import Camera, from_llff_rows, from_transforms_frame, project
 from radiance.errors import InputError
-from radiance.masks import masks_for
+from radiance.data.masks import masks_for
 from radiance.frame import SceneFrame, resolve
 from radiance.frame import describe as frame_text  # (named so: describe() below is this module's own)
 
@@ -411,7 +411,7 @@ def _scan_llff(root: Path, downscale: int) -> _Plan:
 
 def _scan_colmap(root: Path, downscale: int) -> _Plan:
     """Plan of a COLMAP folder: a pinhole sparse model + images/; near/far from its points, as LLFF does."""
-    from radiance import colmap_model  # reads the .bin files itself (never pycolmap)
+    from radiance.poses import model as colmap_model  # reads the .bin files itself (never pycolmap)
 
     sparse = _sparse_dir(root)
     model = colmap_model.load_sparse_model(sparse)

@@ -151,8 +151,8 @@ def render_run(run_dir, epoch: int | None = None, orbit: bool = True, frames: in
     """
     from tqdm import tqdm
 
-    from radiance import fit
-    from radiance.render import render_image
+    from radiance.train import fit
+    from radiance.field.volume import render_image
 
     run_dir = Path(run_dir)
     cfg, dataset = fit.load_run(run_dir)

@@ -26,8 +26,8 @@ import mitsuba as mi
 import numpy as np
 
 from radiance.config import NerfConfig
-from radiance.nerf_net import NerfNet
-from radiance.render import RayOutput, ray_box, ray_sum, sigmoid, sum_before
+from radiance.field.nerf_net import NerfNet
+from radiance.field.volume import RayOutput, ray_box, ray_sum, sigmoid, sum_before
 
 COARSE_KEY, FINE_KEY = "nerf.coarse", "nerf.fine"
 PDF_PADDING = 1e-5  # added to every coarse weight before inverse-transform sampling (reference code)

@@ -1,0 +1,1 @@
+"""Photos -> camera poses: photo intake, COLMAP structure-from-motion stages, COLMAP model I/O."""

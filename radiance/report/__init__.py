@@ -1,0 +1,1 @@
+"""`radiance report`: one HTML page (and Markdown) of a run or a comparison."""

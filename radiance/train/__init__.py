@@ -1,0 +1,1 @@
+"""Training: setup of a fit, checkpoints, metrics records and the optimisation loop."""
