@@ -11,7 +11,7 @@ import pytest
 
 from radiance import camera
 from radiance.camera import Camera
-from radiance.dataset import describe, load_dataset
+from radiance.data.dataset import describe, load_dataset
 
 W, H = 17, 13  # odd on purpose: downscaling must crop
 

@@ -4,7 +4,7 @@ import numpy as np
 import PIL.Image
 import pytest
 
-from radiance.dataset import load_dataset
+from radiance.data.dataset import load_dataset
 from radiance.errors import InputError
 from test_dataset import H, W, make_llff, write_png
 

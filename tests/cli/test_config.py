@@ -30,7 +30,7 @@ def test_distortion_and_entropy_weights_are_on_by_default_only_with_a_background
     from types import SimpleNamespace
 
     from radiance.config import AUTO_DISTORTION, AUTO_ENTROPY
-    from radiance.fit import resolve_config
+    from radiance.train.fit import resolve_config
 
     cfg = RunConfig.default()
     cfg = replace(cfg, field=replace(cfg.field, grid_res=32, grid_res_start=16))

@@ -9,7 +9,7 @@ import pytest
 from test_dataset import make_cameras, make_colmap, make_instant_ngp, make_llff, make_synth, pixels, write_png
 
 from radiance import camera, cli
-from radiance.dataset import load_dataset
+from radiance.data.dataset import load_dataset
 from radiance.errors import InputError
 
 

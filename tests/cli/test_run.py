@@ -11,7 +11,7 @@ import pytest
 
 from chromium import Chromium, find_chromium
 from radiance.cli import main
-from test_poses import BEER, noise_photo, small_beer
+from builders import BEER, noise_photo, small_beer
 
 pytestmark = pytest.mark.skipif(not BEER.is_dir(), reason="beer photos not available")
 

@@ -13,31 +13,14 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from radiance import colmap, colmap_model
+from radiance.poses import sfm as colmap
+
+from radiance.poses import model as colmap_model
 from radiance.errors import InputError
 
-BEER = Path(__file__).resolve().parents[2].parent / "shared" / "data" / "beer" / "images"
-if not BEER.is_dir():
-    BEER = Path("/work/shared/data/beer/images")
+from builders import BEER, noise_photo, small_beer
+
 pytestmark = pytest.mark.skipif(not BEER.is_dir(), reason="beer photos not available")
-
-
-def small_beer(folder: Path, frames, size=(360, 640), prefix="") -> list[str]:
-    folder.mkdir(parents=True, exist_ok=True)
-    names = []
-    for i in frames:
-        name = f"{prefix}{i:04d}.jpg"
-        with Image.open(BEER / f"{i:04d}.jpg") as im:
-            im.resize(size, Image.LANCZOS).save(folder / name, quality=92)
-        names.append(name)
-    return names
-
-
-def noise_photo(path: Path, seed: int, size=(360, 640)):
-    """A textured photo that matches nothing: smoothed random noise."""
-    rng = np.random.default_rng(seed)
-    small = rng.integers(0, 255, (size[1] // 8, size[0] // 8, 3), dtype=np.uint8)
-    Image.fromarray(small).resize(size, Image.BICUBIC).save(path, quality=92)
 
 
 def digest(folder: Path) -> dict:
@@ -240,7 +223,7 @@ def test_per_image_camera_gives_each_photo_its_own_intrinsics(tmp_path):
     sparse = scene / "sparse" / "0"
     assert len(colmap_model._read_cameras_bin(sparse / "cameras.bin")) == len(names)
     assert len({cam for _, cam, *_ in colmap_model._read_images_bin(sparse / "images.bin")}) == len(names)
-    from radiance.dataset import load_dataset
+    from radiance.data.dataset import load_dataset
 
     ds = load_dataset(scene)
     focals = np.array([c.fx for c in ds.cameras])

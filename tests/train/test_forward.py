@@ -10,8 +10,8 @@ import OpenEXR
 import pytest
 
 from radiance.cli import main
-from radiance.dataset import load_dataset
-from radiance.evaluate import psnr
+from radiance.data.dataset import load_dataset
+from radiance.render.views import psnr
 
 SYNTH = ["--views", "10", "--test-views", "2", "--res", "32", "--spp", "16", "--seed", "4", "--rig", "forward"]
 

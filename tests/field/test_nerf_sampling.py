@@ -5,7 +5,7 @@ import mitsuba as mi
 import numpy as np
 import pytest
 
-from radiance.nerf import PDF_PADDING, merge_sorted, positional_encoding, sample_pdf, segment_lengths
+from radiance.field.nerf import PDF_PADDING, merge_sorted, positional_encoding, sample_pdf, segment_lengths
 
 
 def test_positional_encoding_matches_its_formula():

@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 from radiance.config import FieldConfig
-from radiance.field import VoxelField
-from radiance.render import composite_weights
+from radiance.field.grid import VoxelField
+from radiance.field.volume import composite_weights
 
 
 def small_field():

@@ -5,8 +5,8 @@ import mitsuba as mi
 import numpy as np
 import pytest
 
-from radiance import mlp
-from radiance.mlp import MLP
+from radiance.field import mlp
+from radiance.field.mlp import MLP
 
 
 def run(net, weights: np.ndarray, x: np.ndarray, grad_rows: int):

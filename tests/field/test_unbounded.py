@@ -5,8 +5,8 @@ import mitsuba as mi
 import numpy as np
 
 from radiance.config import FieldConfig
-from radiance.field import VoxelField
-from radiance.render import march_unbounded
+from radiance.field.grid import VoxelField
+from radiance.field.volume import march_unbounded
 
 
 def everywhere(p):
@@ -67,7 +67,7 @@ def test_last_background_sample_stays_finite_for_any_jitter():
 def test_distortion_with_a_background_grid_uses_normalised_disparity():
     # one ray, half its weight on a box sample at t = 3 and half on a background sample at t = 1000:
     # in s = 1 - t_near / t the two are 0.33 apart (t / diag would put them ~290 box diagonals apart)
-    from radiance.render import Samples
+    from radiance.field.volume import Samples
 
     cfg = FieldConfig(grid_res=8, grid_res_start=8, features=2, hidden=8, outer_res=8, outer_samples=32)
     field = VoxelField(cfg, [0, 0, 0], [2, 2, 2], outer_near=1.0)

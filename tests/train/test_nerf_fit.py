@@ -10,25 +10,17 @@ import mitsuba as mi
 import numpy as np
 import pytest
 
-from radiance import fit as fitting
+from radiance.train import fit as fitting
 from radiance.cli import main
 from radiance.config import RunConfig
-from radiance.dataset import load_dataset
-from radiance.evaluate import psnr
-from radiance.render import render_image
-
-SYNTH = ["--views", "8", "--test-views", "2", "--res", "32", "--spp", "16", "--seed", "3"]
-
-
-@pytest.fixture(scope="module")
-def data(tmp_path_factory):
-    out = tmp_path_factory.mktemp("nerf") / "table"
-    assert main(["synth", "table", str(out), *SYNTH]) == 0
-    return out
+from radiance.data.dataset import load_dataset
+from radiance.render.views import psnr
+from radiance.field.volume import render_image
 
 
 @pytest.fixture(scope="module")
 def run(data, tmp_path_factory):
+    """A 3-epoch tiny NeRF fit of the shared table dataset (this module's `run`)."""
     out = tmp_path_factory.mktemp("nerf") / "run"
     assert main(["fit", str(data), "--out", str(out), "--model", "nerf", "--preset", "tiny", "--epochs", "3",
                  "--no-progress"]) == 0

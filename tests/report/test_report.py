@@ -13,7 +13,6 @@ import pytest
 
 from chromium import Chromium, find_chromium
 from radiance.cli import main
-from test_fit import data, run  # noqa: F401  (module fixtures: a tiny synth dataset and its 6-epoch fit)
 
 
 class _Page(HTMLParser):
@@ -155,7 +154,7 @@ def test_reports_load_in_headless_chromium(report, comparison, tmp_path_factory)
 
 
 def test_milestones_times_and_model_rows():
-    from radiance.report import epoch_seconds, milestone_epochs, model_rows
+    from radiance.report.build import epoch_seconds, milestone_epochs, model_rows
 
     assert milestone_epochs([1, 2, 3]) == [1, 2, 3]
     assert milestone_epochs(list(range(1, 21))) == [5, 10, 15, 20]
@@ -167,7 +166,7 @@ def test_milestones_times_and_model_rows():
 
 
 def test_comparison_tables_come_from_summary_md():
-    from radiance.report import Para, Table, markdown_blocks
+    from radiance.report.build import Para, Table, markdown_blocks
 
     text = "# Comparison\n\nat equal epochs\n\n| model | PSNR 10 |\n|---|---:|\n| grid | 30.10 |\n| nerf | 25.00 |\n"
     assert markdown_blocks(text) == [Para("Comparison"), Para("at equal epochs"),

@@ -7,7 +7,7 @@ import mitsuba as mi
 import numpy as np
 import pytest
 
-from radiance.render import composite_weights, distortion, ray_box, ray_sum
+from radiance.field.volume import composite_weights, distortion, ray_box, ray_sum
 
 
 def reference_weights(tau_per_ray):

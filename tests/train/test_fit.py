@@ -13,27 +13,12 @@ import mitsuba as mi
 import numpy as np
 import pytest
 
-from radiance import fit as fitting
+from radiance.train import fit as fitting
 from radiance.cli import main
-from radiance.dataset import load_dataset
-from radiance.evaluate import psnr
-from radiance.render import render_image
+from radiance.data.dataset import load_dataset
+from radiance.render.views import psnr
+from radiance.field.volume import render_image
 
-SYNTH = ["--views", "8", "--test-views", "2", "--res", "32", "--spp", "16", "--seed", "3"]
-
-
-@pytest.fixture(scope="module")
-def data(tmp_path_factory):
-    out = tmp_path_factory.mktemp("fit") / "table"
-    assert main(["synth", "table", str(out), *SYNTH]) == 0
-    return out
-
-
-@pytest.fixture(scope="module")
-def run(data, tmp_path_factory):
-    out = tmp_path_factory.mktemp("fit") / "run"
-    assert main(["fit", str(data), "--out", str(out), "--preset", "tiny", "--no-progress"]) == 0
-    return out
 
 
 def test_fit_beats_mean_colour_by_a_wide_margin(data, run):

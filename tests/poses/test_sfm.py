@@ -13,7 +13,11 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from radiance import colmap, colmap_model, photos
+from radiance.poses import sfm as colmap
+
+from radiance.poses import model as colmap_model
+
+from radiance.poses import photos
 from radiance.camera import look_at
 from radiance.errors import InputError
 

@@ -12,9 +12,9 @@ from test_dataset import make_colmap, make_llff, make_synth
 
 from radiance import camera, cli, frame
 from radiance.camera import Camera
-from radiance.dataset import load_dataset
+from radiance.data.dataset import load_dataset
 from radiance.errors import InputError
-from radiance.evaluate import orbit_cameras, path_cameras
+from radiance.render.views import orbit_cameras, path_cameras
 
 
 def test_colmap_frame_uses_the_points_and_the_box_is_centre_plus_minus_radius(tmp_path):
