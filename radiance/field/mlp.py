@@ -2,8 +2,8 @@
 
 The weights live in one flat Float buffer made by ``drjit.nn.pack`` (the optimizer owns it; checkpoints
 store it). On the LLVM backend the buffer is packed row-major and both passes run as numpy (OpenBLAS)
-matrix products inside a ``dr.CustomOp``: Dr.Jit's cooperative-vector MLP reaches about an eighth of
-BLAS's FLOP rate on these CPUs, and its backward pass dominated a training step (``benchmarks/mlp_speed.py``).
+matrix products inside a ``dr.CustomOp`` (field.blas): measured on the development CPUs, Dr.Jit's cooperative-vector
+MLP reached about an eighth of BLAS's FLOP rate, and its backward pass dominated a training step.
 On CUDA the same network runs as Dr.Jit's fused cooperative-vector kernels (tensor cores).
 """
 
@@ -13,6 +13,10 @@ import drjit as dr
 import drjit.nn as nn
 import mitsuba as mi
 import numpy as np
+
+from radiance.field.blas import (CHUNK, ReverseOnlyOp, Scratch, accumulate, aligned, aligned_rows, dense,
+                                 layer_views, read_rows)
+
 
 class MLP:
     """in_dim -> [hidden, ReLU] x layers -> out_dim, no activation on the output.
@@ -32,7 +36,7 @@ class MLP:
         # (weight offset, rows, cols, row stride, bias offset) of each Linear, into the flat buffer
         self.shapes = [(m.weights.offset, *m.weights.shape, m.weights.stride, m.bias.offset)
                        for m in self.net.layers if isinstance(m, nn.Linear)]
-        self.workspace = _Workspace()
+        self.workspace = Scratch()  # the BLAS passes' inputs and output gradients, reused across calls
 
     def __call__(self, params: mi.Float, inputs: list[mi.Float]) -> list[mi.Float]:
         """Outputs (out_dim Floats of width N) for ``inputs`` (in_dim Floats of width N)."""
@@ -49,73 +53,28 @@ class MLP:
         return list(h)
 
 
-def _matrices(buf: np.ndarray, shapes):
-    """(W (rows, cols), b (rows,)) views of each layer in the flat row-major buffer."""
-    return [(buf[w:w + r * s].reshape(r, s)[:, :c], buf[b:b + r]) for w, r, c, s, b in shapes]
-
-
-class _Workspace:
-    """Reused float32 scratch matrices of one MLP: fresh 50 MB numpy arrays every step cost more in page
-    faults than the matrix products themselves. ``owner`` is the op whose inputs it holds."""
-
-    def __init__(self):
-        self.flat = {}
-        self.owner = None
-
-    def get(self, name: str, rows: int, cols: int) -> np.ndarray:
-        need = rows * cols
-        if self.flat.get(name, np.empty(0)).size < need:
-            self.flat[name] = np.empty(int(need * 1.25), dtype=np.float32)
-        return self.flat[name][:need].reshape(rows, cols)
-
-
-CHUNK = 4096  # samples per block: one block's activations stay in the L2 cache
-
-
-def _aligned(rows: int, cols: int) -> np.ndarray:
-    """A fresh (rows, cols) float32 matrix whose rows start on 64-byte boundaries.
-
-    Dr.Jit takes numpy rows without copying and compiles its loads for the pointer's alignment, so rows
-    at varying alignments would compile a new variant of the kernels that read them, at random steps.
-    Fresh, because Dr.Jit may still read the memory after this call returns."""
-    stride = -(-cols // 16) * 16
-    raw = np.empty(rows * stride + 16, dtype=np.float32)
-    start = (-raw.ctypes.data % 64) // 4
-    return raw[start:start + rows * stride].reshape(rows, stride)[:, :cols]
-
-
-def _read(values: list[mi.Float], out: np.ndarray) -> np.ndarray:
-    """Copy Floats into the rows of ``out`` (width-1 values broadcast)."""
-    dr.eval(values)  # one kernel for all of them, before numpy reads them one by one
-    for row, v in zip(out, values):
-        row[:] = np.asarray(v)
-    return out
-
-
 def _forward(layers, x: np.ndarray) -> list[np.ndarray]:
     """Inputs of every layer (post-ReLU for hidden ones) and the output, for one block x (in_dim, n)."""
     acts = [x]
     for i, (w, b) in enumerate(layers):
-        h = w @ acts[-1]
-        h += b[:, None]
-        if i + 1 < len(layers):
-            np.maximum(h, 0.0, out=h)
-        acts.append(h)
+        acts.append(dense(w, b, acts[-1], relu=i + 1 < len(layers)))
     return acts
 
 
-class _BlasMLP(dr.CustomOp):
+class _BlasMLP(ReverseOnlyOp):
     """The MLP's passes as numpy matrix products on (features, N) matrices, block by block; the
     backward pass recomputes each block's activations (cheaper than storing them)."""
+
+    label = "BLAS MLP"
 
     def eval(self, params, inputs, shapes, needs_grad, workspace):
         self.shapes, self.needs_grad, self.ws = shapes, needs_grad, workspace
         workspace.owner = self
         self.width = n = max(dr.width(v) for v in inputs)
         self.buf = np.array(params)  # a copy: the buffer may change before backward runs
-        self.x = _read(inputs, workspace.get("x", len(inputs), n))
-        layers = _matrices(self.buf, shapes)
-        out = _aligned(shapes[-1][1], n)
+        self.x = read_rows(inputs, workspace.get("x", len(inputs), n))
+        layers = layer_views(self.buf, shapes)
+        out = aligned_rows(shapes[-1][1], n)
         for j in range(0, n, CHUNK):
             out[:, j:j + CHUNK] = _forward(layers, self.x[:, j:j + CHUNK])[-1]
         return [mi.Float(row) for row in out]
@@ -125,21 +84,18 @@ class _BlasMLP(dr.CustomOp):
             raise RuntimeError("BLAS MLP: the network ran again before this call's backward pass; "
                                "backpropagate one call at a time, or use one MLP per call")
         n = self.width
-        g_out = _read(self.grad_out(), self.ws.get("g", self.shapes[-1][1], n))
-        layers = _matrices(self.buf, self.shapes)
-        grad = _aligned(1, self.buf.size)[0]
-        grad[:] = 0.0
-        grad_layers = _matrices(grad, self.shapes)
+        g_out = read_rows(self.grad_out(), self.ws.get("g", self.shapes[-1][1], n))
+        layers = layer_views(self.buf, self.shapes)
+        grad = aligned(self.buf.size, zero=True)
+        grad_layers = layer_views(grad, self.shapes)
         rows = [k for k, needed in enumerate(self.needs_grad) if needed]
-        gx = _aligned(len(rows), n)
+        gx = aligned_rows(len(rows), n)
         w_rows = layers[0][0][:, rows].T.copy()
         for j in range(0, n, CHUNK):
             acts = _forward(layers, self.x[:, j:j + CHUNK])
             g = g_out[:, j:j + CHUNK]
             for i in reversed(range(len(layers))):
-                gw, gb = grad_layers[i]
-                gw += g @ acts[i].T
-                gb += g.sum(axis=1)
+                accumulate(grad_layers[i], g, acts[i])
                 if i > 0:
                     g = layers[i][0].T @ g
                     g *= acts[i] > 0
@@ -150,9 +106,3 @@ class _BlasMLP(dr.CustomOp):
             grad_inputs[k] = mi.Float(row)
         self.set_grad_in("params", mi.Float(grad))
         self.set_grad_in("inputs", grad_inputs)
-
-    def forward(self):
-        raise NotImplementedError("the BLAS MLP has no forward-mode derivative; use reverse mode")
-
-    def name(self):
-        return "BlasMLP"

@@ -5,8 +5,8 @@ Layers, all dense (W (out, in), b (out,)), in buffer order: trunk 0..L-1 (ReLU; 
 ([bottleneck, d] -> dir_width, ReLU), colour head (dir_width -> 3). Initialisation as PyTorch's nn.Linear
 (the reference PyTorch port): W and b uniform in +-1/sqrt(fan_in).
 
-On the LLVM backend both passes are numpy (OpenBLAS) matrix products inside a ``dr.CustomOp`` (as
-``radiance.mlp``, whose measurements apply), in blocks of ``CHUNK`` samples; a training call (weights with
+On the LLVM backend both passes are numpy (OpenBLAS) matrix products inside a ``dr.CustomOp`` (field.blas,
+as field.mlp, whose measurements apply), in blocks of ``CHUNK`` samples; a training call (weights with
 gradients) keeps every block's activations for its backward pass instead of recomputing them (about
 10 KB per sample at paper settings). On CUDA the same layers run as cooperative-vector ``matvec``s.
 Gradients flow to the weights only (positions and directions are data).
@@ -19,7 +19,8 @@ import drjit.nn as nn
 import mitsuba as mi
 import numpy as np
 
-CHUNK = 4096  # samples per block
+from radiance.field.blas import (CHUNK, ReverseOnlyOp, Scratch, accumulate, aligned, dense, layer_views,
+                                 read_blocks, to_float)
 
 
 class NerfNet:
@@ -46,8 +47,7 @@ class NerfNet:
         self.initial = views[0].buffer
         # (weight offset, rows, cols, row stride, bias offset) of each layer, into the flat buffer
         self.shapes = [(w.offset, *w.shape, w.stride, b.offset) for w, b in self.views]
-        self.store = {}  # numpy scratch and kept activations, reused across calls (page faults cost)
-        self.pending = 0  # calls made; a backward must belong to the newest one
+        self.scratch = Scratch()  # numpy inputs and kept activations, reused across calls; owner: the newest call
 
     @property
     def flops_per_sample(self) -> int:
@@ -75,68 +75,26 @@ class NerfNet:
         rgb = list(nn.matvec(wr, g, br))
         return mi.Float(raw), mi.Array3f(rgb[0], rgb[1], rgb[2])
 
-    def scratch(self, name: str, *shape: int) -> np.ndarray:
-        """A reused float32 array of ``shape`` (contents undefined)."""
-        need = int(np.prod(shape))
-        if self.store.get(name, np.empty(0)).size < need:
-            self.store[name] = np.empty(int(need * 1.25), dtype=np.float32)
-        return self.store[name][:need].reshape(shape)
 
-
-def _aligned(n: int) -> np.ndarray:
-    """A fresh float32 array of n zeros at a 64-byte boundary. Dr.Jit wraps numpy memory as it is and
-    compiles a kernel per alignment it sees, so alignment that varies from step to step recompiles."""
-    raw = np.zeros(n + 16, dtype=np.float32)
-    start = (-raw.ctypes.data % 64) // 4
-    return raw[start:start + n]
-
-
-def _to_float(values: np.ndarray) -> mi.Float:
-    out = _aligned(values.size)
-    out[:] = values
-    return mi.Float(out)
-
-
-def _layers(buf: np.ndarray, shapes):
-    """(W (rows, cols), b (rows,)) views of each layer in the flat row-major buffer."""
-    return [(buf[w:w + r * s].reshape(r, s)[:, :c], buf[b:b + r]) for w, r, c, s, b in shapes]
-
-
-def _blocks(values: list[mi.Float], out: np.ndarray, n: int) -> None:
-    """Copy Floats of width n into rows of ``out`` (blocks, rows, CHUNK); columns past n become 0."""
-    dr.eval(values)  # one kernel for all of them
-    flat = np.zeros(out.shape[0] * out.shape[2], dtype=np.float32)
-    for row, v in enumerate(values):
-        flat[:n] = np.asarray(v)
-        out[:, row, :] = flat.reshape(out.shape[0], out.shape[2])
-
-
-def _dense(w, b, x, out, relu: bool):
-    """out = act(w @ x + b) in place, for one block."""
-    np.matmul(w, x, out=out)
-    out += b[:, None]
-    if relu:
-        np.maximum(out, 0.0, out=out)
-    return out
-
-
-class _BlasNerf(dr.CustomOp):
+class _BlasNerf(ReverseOnlyOp):
     """Forward (and, for training calls, kept activations) and backward as numpy products, block by block."""
+
+    label = "BLAS NeRF network"
 
     def eval(self, params, inputs, net: NerfNet, keep: bool):
         self.net, n = net, max(dr.width(v) for v in inputs)
-        net.pending += 1
-        self.call, self.n, self.nb = net.pending, n, (n + CHUNK - 1) // CHUNK
+        net.scratch.owner = self
+        self.n, self.nb = n, (n + CHUNK - 1) // CHUNK
         self.buf = np.array(params)  # a copy: the buffer may change before backward runs
         L, W, P, nb = net.layers, net.width, net.pos_dim, self.nb
         kb = nb if keep else 1  # blocks of activations kept (all for a backward pass, else one reused)
-        x = net.scratch("x", nb, P + net.dir_dim, CHUNK)
-        _blocks(inputs, x, n)
-        acts = [net.scratch(f"a{i}", kb, W + (P if i == net.skip else 0), CHUNK) for i in range(L)]
-        z = net.scratch("z", kb, W + net.dir_dim, CHUNK)
-        g = net.scratch("g", kb, net.shapes[-1][2], CHUNK)
-        out = net.scratch("out", nb, 4, CHUNK)
-        layers = _layers(self.buf, net.shapes)
+        x = net.scratch.get("x", nb, P + net.dir_dim, CHUNK)
+        read_blocks(inputs, x, n)
+        acts = [net.scratch.get(f"a{i}", kb, W + (P if i == net.skip else 0), CHUNK) for i in range(L)]
+        z = net.scratch.get("z", kb, W + net.dir_dim, CHUNK)
+        g = net.scratch.get("g", kb, net.shapes[-1][2], CHUNK)
+        out = net.scratch.get("out", nb, 4, CHUNK)
+        layers = layer_views(self.buf, net.shapes)
         for j in range(nb):
             s = j if keep else 0
             h = x[j, :P]
@@ -146,57 +104,51 @@ class _BlasNerf(dr.CustomOp):
                 if i == net.skip:  # this layer's output is kept as [x, h]: the next layer's input
                     a[:P] = x[j, :P]
                     a = a[P:]
-                _dense(*layers[i], inp, a, relu=True)
+                dense(*layers[i], inp, a, relu=True)
                 h = a
-            _dense(*layers[L], h, out[j, :1], relu=False)
-            _dense(*layers[L + 1], h, z[s, :W], relu=False)
+            dense(*layers[L], h, out[j, :1], relu=False)
+            dense(*layers[L + 1], h, z[s, :W], relu=False)
             z[s, W:] = x[j, P:]
-            _dense(*layers[L + 2], z[s], g[s], relu=True)
-            _dense(*layers[L + 3], g[s], out[j, 1:], relu=False)
+            dense(*layers[L + 2], z[s], g[s], relu=True)
+            dense(*layers[L + 3], g[s], out[j, 1:], relu=False)
         self.keep = keep
         flat = out.transpose(1, 0, 2).reshape(4, -1)
-        return [_to_float(flat[k, :n]) for k in range(4)]
+        return [to_float(flat[k, :n]) for k in range(4)]
 
     def backward(self):
         net, n, nb, L, P, W = self.net, self.n, self.nb, self.net.layers, self.net.pos_dim, self.net.width
-        if not self.keep or self.call != net.pending:
+        if not self.keep or net.scratch.owner is not self:
             raise RuntimeError("NerfNet backward needs the activations of the network's newest training call")
-        g_out = net.scratch("gout", nb, 4, CHUNK)
-        _blocks(self.grad_out(), g_out, n)
-        layers = _layers(self.buf, net.shapes)
-        grad = _aligned(self.buf.size)
-        grads = _layers(grad, net.shapes)
-        x = net.scratch("x", nb, P + net.dir_dim, CHUNK)
-        acts = [net.scratch(f"a{i}", nb, W + (P if i == net.skip else 0), CHUNK) for i in range(L)]
-        z = net.scratch("z", nb, W + net.dir_dim, CHUNK)
-        g = net.scratch("g", nb, net.shapes[-1][2], CHUNK)
-
-        def accumulate(i, dy, inp):
-            gw, gb = grads[i]
-            gw += dy @ inp.T
-            gb += dy.sum(axis=1)
-
+        g_out = net.scratch.get("gout", nb, 4, CHUNK)
+        read_blocks(self.grad_out(), g_out, n)
+        layers = layer_views(self.buf, net.shapes)
+        grad = aligned(self.buf.size, zero=True)
+        grads = layer_views(grad, net.shapes)
+        x = net.scratch.get("x", nb, P + net.dir_dim, CHUNK)
+        acts = [net.scratch.get(f"a{i}", nb, W + (P if i == net.skip else 0), CHUNK) for i in range(L)]
+        z = net.scratch.get("z", nb, W + net.dir_dim, CHUNK)
+        g = net.scratch.get("g", nb, net.shapes[-1][2], CHUNK)
         for j in range(nb):
             # Samples whose output gradients are exactly zero (no weight and ReLU-dead density: empty
             # space) add nothing to any weight gradient: keep only the others' columns (exact, not a cut-off).
             live = np.flatnonzero(np.any(g_out[j] != 0, axis=0))
             if live.size == 0:
                 continue
-            dense = live.size > 0.75 * CHUNK  # mostly live: the copies would cost more than they save
+            mostly_live = live.size > 0.75 * CHUNK  # the copies would cost more than they save
 
             def cols(arr):
-                return arr if dense else arr[:, live]
+                return arr if mostly_live else arr[:, live]
 
             gs, gr = cols(g_out[j, :1]), cols(g_out[j, 1:])
             g_j = cols(g[j])
-            accumulate(L + 3, gr, g_j)
+            accumulate(grads[L + 3], gr, g_j)
             dg = layers[L + 3][0].T @ gr
             dg *= g_j > 0
-            accumulate(L + 2, dg, cols(z[j]))
+            accumulate(grads[L + 2], dg, cols(z[j]))
             dfeat = layers[L + 2][0][:, :W].T @ dg
             h = cols(acts[L - 1][j])  # skip < L - 1: the last trunk layer's output is plain
-            accumulate(L + 1, dfeat, h)
-            accumulate(L, gs, h)
+            accumulate(grads[L + 1], dfeat, h)
+            accumulate(grads[L], gs, h)
             dh = layers[L + 1][0].T @ dfeat
             dh += layers[L][0].T @ gs
             a_prev = h
@@ -209,15 +161,9 @@ class _BlasNerf(dr.CustomOp):
                 else:
                     inp = cols(acts[i - 1][j])
                 dh *= a > 0
-                accumulate(i, dh, inp)
+                accumulate(grads[i], dh, inp)
                 a_prev = inp[P:] if i - 1 == net.skip else inp
                 if i > 0:
                     w = layers[i][0][:, P:] if i == net.skip + 1 else layers[i][0]
                     dh = w.T @ dh
-        self.set_grad_in("params", mi.Float(grad))  # 64-byte aligned: see _aligned
-
-    def forward(self):
-        raise NotImplementedError("the BLAS NeRF network has no forward-mode derivative; use reverse mode")
-
-    def name(self):
-        return "BlasNerf"
+        self.set_grad_in("params", mi.Float(grad))  # 64-byte aligned: see field.blas

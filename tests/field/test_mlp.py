@@ -5,7 +5,7 @@ import mitsuba as mi
 import numpy as np
 import pytest
 
-from radiance.field import mlp
+from radiance.field.blas import CHUNK
 from radiance.field.mlp import MLP
 
 
@@ -23,7 +23,7 @@ def run(net, weights: np.ndarray, x: np.ndarray, grad_rows: int):
             np.array([np.asarray(dr.grad(v)) for v in xs[:grad_rows]]))
 
 
-@pytest.mark.parametrize("width", [7, mlp.CHUNK + 333])  # one partial block; several blocks
+@pytest.mark.parametrize("width", [7, CHUNK + 333])  # one partial block; several blocks
 def test_blas_mlp_matches_cooperative_vectors(width):
     blas, coop = MLP(13, 16, 2, 3, seed=3, blas=True), MLP(13, 16, 2, 3, seed=3, blas=False)
     weights = np.asarray(coop.initial)

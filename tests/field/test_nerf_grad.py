@@ -7,8 +7,9 @@ import numpy as np
 import pytest
 
 from radiance.config import NerfConfig
+from radiance.field.blas import CHUNK
 from radiance.field.nerf import COARSE_KEY, FINE_KEY, MlpField
-from radiance.field.nerf_net import CHUNK, NerfNet
+from radiance.field.nerf_net import NerfNet
 
 
 def run(net, weights: np.ndarray, x: np.ndarray, pos_dim: int, keep_every: int = 1):

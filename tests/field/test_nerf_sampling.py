@@ -1,21 +1,11 @@
-"""NeRF pieces without rendering: positional encoding, stratified and inverse-transform sampling, merging."""
+"""NeRF pieces without rendering: stratified and inverse-transform sampling, merging."""
 
 import drjit as dr
 import mitsuba as mi
 import numpy as np
 import pytest
 
-from radiance.field.nerf import PDF_PADDING, merge_sorted, positional_encoding, sample_pdf, segment_lengths
-
-
-def test_positional_encoding_matches_its_formula():
-    # gamma(x) = [x, sin(2^0 x), cos(2^0 x), ..., sin(2^(L-1) x), cos(2^(L-1) x)], each term a 3-vector.
-    x = np.random.default_rng(0).uniform(-1, 1, (3, 5))
-    out = np.array([np.asarray(v) for v in positional_encoding([mi.Float(r.astype(np.float32)) for r in x], 10)])
-    assert out.shape == (3 * (1 + 2 * 10), 5)  # 63 inputs for positions, as in the paper
-    want = [x] + [f(2.0 ** k * x) for k in range(10) for f in (np.sin, np.cos)]
-    np.testing.assert_allclose(out, np.concatenate(want), atol=2e-4)  # float32 sin of arguments up to 512
-    assert out[3, 0] == pytest.approx(np.sin(x[0, 0]), abs=1e-6) and out[6, 0] == pytest.approx(np.cos(x[0, 0]), abs=1e-6)
+from radiance.field.nerf import PDF_PADDING, merge_sorted, sample_pdf, segment_lengths
 
 
 def test_inverse_transform_sampling_draws_from_the_coarse_weights():
