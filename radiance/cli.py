@@ -336,7 +336,7 @@ def _add_report(sub):
 
 
 def _cmd_report(args) -> int:
-    from radiance.report.build import write_report
+    from radiance.report import write_report
 
     html, md = write_report(args.source, args.out)
     print(f"report written to {html} (Markdown: {md})")

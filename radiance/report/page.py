@@ -54,6 +54,11 @@ class Section:
 
 # ---------------------------------------------------------------- HTML and Markdown
 
+# How each rendering begins: the mark by which a later run knows the file as its own (and may replace it).
+HTML_START = ('<!DOCTYPE html>\n<html lang="en"><head><meta charset="utf-8">'
+              '<meta name="generator" content="radiance report">')
+MD_START = "<!-- written by radiance report: running it again replaces this file -->"
+
 CSS = """body{font-family:system-ui,sans-serif;max-width:1180px;margin:1.5em auto;padding:0 1em;color:#222}
 h1{font-size:1.6em;margin-bottom:.2em}h2{border-bottom:1px solid #ccc;padding-bottom:.2em;margin-top:1.6em}
 table{border-collapse:collapse;margin:.6em 0}td,th{border:1px solid #ddd;padding:3px 8px;text-align:left;
@@ -90,8 +95,8 @@ def _html_block(block) -> str:
 
 def to_html(title: str, meta: str, sections: list[Section]) -> str:
     """One HTML page: no scripts, styles inline, images by relative path."""
-    parts = [f'<!DOCTYPE html>\n<html lang="en"><head><meta charset="utf-8"><title>{html.escape(title)}</title>'
-             f"<style>{CSS}</style></head><body>", f"<h1>{html.escape(title)}</h1>",
+    parts = [f"{HTML_START}<title>{html.escape(title)}</title><style>{CSS}</style></head><body>",
+             f"<h1>{html.escape(title)}</h1>",
              f'<p class="meta">{html.escape(meta)}</p>']
     for s in sections:
         parts.append(f'<section id="{_anchor(s.title)}"><h2>{html.escape(s.title)}</h2>')
@@ -121,7 +126,8 @@ def _md_block(block) -> str:
 
 
 def to_markdown(title: str, meta: str, sections: list[Section]) -> str:
-    parts = [f"# {title}", f"*{meta}*"]
+    """The same blocks as Markdown (GitHub's pipe tables), images by relative path."""
+    parts = [MD_START, f"# {title}", f"*{meta}*"]
     for s in sections:
         parts.append(f"## {s.title}")
         parts += [_md_block(b) for b in s.blocks]

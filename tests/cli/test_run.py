@@ -9,7 +9,7 @@ import re
 
 import pytest
 
-from chromium import Chromium, find_chromium
+from browser import MISSING, chromium, load, screenshot
 from radiance.cli import main
 from builders import BEER, noise_photo, small_beer
 
@@ -69,14 +69,13 @@ def test_run_skips_what_is_up_to_date_and_reruns_what_follows_a_change(tmp_path,
     assert [r["epoch"] for r in json.loads((scene / "run_grid" / "metrics.json").read_text())] == [1, 2]
     assert "dB after 2 epochs" in (scene / "report.html").read_text()
 
-    chromium = find_chromium()
-    if chromium is None:
+    if MISSING:
         return  # test_report's browser test reports the skip
-    with Chromium(chromium) as browser:
-        page = browser.load((scene / "report.html").resolve().as_uri())
-        images, problems = page.images(), page.problems()
-        page.screenshot(tmp_path / "run_report_first_screen.png")
-        page.screenshot(tmp_path / "run_report_full_page.png", full_page=True)
+    with chromium() as driver:
+        page = load(driver, scene / "report.html")
+        images, problems = page.images, page.problems
+        screenshot(driver, tmp_path / "run_report_first_screen.png")
+        screenshot(driver, tmp_path / "run_report_full_page.png", full_page=True)
     print(f"\nscreenshots: {tmp_path / 'run_report_first_screen.png'}, {tmp_path / 'run_report_full_page.png'}")
     assert images and all(i["complete"] and i["width"] > 0 for i in images), images
     assert not problems, problems

@@ -3,15 +3,18 @@
 from __future__ import annotations
 
 import json
+import os
 import re
 import shutil
+import subprocess
+import sys
 from html.parser import HTMLParser
 from pathlib import Path
 
 import numpy as np
 import pytest
 
-from chromium import Chromium, find_chromium
+from browser import chromium, load, needs_browser, screenshot
 from radiance.cli import main
 
 
@@ -128,19 +131,96 @@ def test_bad_input_is_one_line_and_writes_nothing(rendered, tmp_path, capsys):
     assert sorted(p.name for p in no_metrics.iterdir()) == ["config.json"]
 
 
-CHROMIUM = find_chromium()
+def _error_line(capsys) -> str:
+    """The one line radiance report printed on stderr."""
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("radiance report: error:"), err
+    return err[0]
 
 
-@pytest.mark.skipif(CHROMIUM is None, reason="chromium is not installed (apt-get install -y chromium; .ci/run "
-                                             "installs it before the tests)")
+def test_report_replaces_only_files_it_wrote(rendered, tmp_path, capsys):
+    out, md, files = tmp_path / "notes.html", tmp_path / "notes.md", tmp_path / "notes_files"
+    command = ["report", str(rendered), "--out", str(out)]
+    md.write_text("my notes\n")  # the user's own notes.md beside the page asked for
+    assert main(command) == 2
+    assert "notes.md exists and was not written by radiance report" in _error_line(capsys)
+    assert md.read_text() == "my notes\n" and sorted(p.name for p in tmp_path.iterdir()) == ["notes.md"]
+    md.unlink()
+
+    assert main(command) == 0
+    capsys.readouterr()
+    assert "grid_orbit.gif" in os.listdir(files)
+    bare = tmp_path / "bare"  # another run (never rendered) reported over the first report: replaced whole
+    shutil.copytree(rendered, bare, ignore=shutil.ignore_patterns("render", "ckpt"))
+    assert main(["report", str(bare), "--out", str(out)]) == 0
+    capsys.readouterr()
+    assert _Page(out.read_text()).h2 == ["Summary", "Capture", "Poses", "Training"]
+    assert "## Results" not in md.read_text()
+    manifest = json.loads((files / "manifest.json").read_text())
+    assert sorted(os.listdir(files)) == sorted(manifest["files"] + ["manifest.json"])
+    assert "grid_orbit.gif" not in manifest["files"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["bare", "notes.html", "notes.md", "notes_files"]
+
+    before = out.read_text()
+    (files / "mine.png").write_bytes(b"not the report's")  # a file of the user's in the image folder
+    assert main(command) == 2
+    assert "notes_files exists and was not written by radiance report" in _error_line(capsys)
+    assert (files / "mine.png").read_bytes() == b"not the report's" and out.read_text() == before
+
+
+def test_user_page_of_the_same_name_is_kept(rendered, tmp_path, capsys):
+    out = tmp_path / "index.html"
+    out.write_text("<!DOCTYPE html>\n<html><body>my page</body></html>\n")
+    assert main(["report", str(rendered), "--out", str(out)]) == 2
+    assert "index.html exists and was not written by radiance report" in _error_line(capsys)
+    assert "my page" in out.read_text() and sorted(p.name for p in tmp_path.iterdir()) == ["index.html"]
+
+
+def _can_mount_tmpfs() -> bool:
+    """Whether this process may mount a tmpfs in a mount namespace of its own (unshare -rm)."""
+    try:
+        return subprocess.run(["unshare", "-rm", "sh", "-c", "mount -t tmpfs tmpfs /mnt"],
+                              capture_output=True, timeout=30).returncode == 0
+    except (OSError, subprocess.TimeoutExpired):
+        return False
+
+
+@pytest.mark.skipif(not _can_mount_tmpfs(), reason="no unshare -rm here (user and mount namespaces) to mount a "
+                                                   "tiny disk")
+def test_full_disk_is_one_line_and_leaves_nothing(rendered, tmp_path):
+    # A 32 KiB tmpfs, mounted in a namespace that ends with the command: the first image does not fit.
+    disk = tmp_path / "disk"
+    disk.mkdir()
+    script = 'disk=$1; shift; mount -t tmpfs -o size=32k tmpfs "$disk" && "$@"; echo "exit $?"; ls -A "$disk"'
+    report = [sys.executable, "-c", "import sys; from radiance.cli import main; sys.exit(main(sys.argv[1:]))",
+              "report", str(rendered), "--out", str(disk / "r.html")]
+    done = subprocess.run(["unshare", "-rm", "sh", "-c", script, "sh", str(disk), *report], capture_output=True,
+                          text=True, timeout=300)
+    assert done.stdout.splitlines() == ["exit 2"], done  # nothing left on the full disk, not even a temporary
+    err = done.stderr.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("radiance report: error: the disk is full"), err
+
+
+@pytest.mark.skipif(not Path("/sys").is_dir(), reason="no /sys on this system")
+def test_out_where_no_file_can_be_made_is_one_line(rendered, capsys):
+    # os.access says yes to root under /sys, where creating a file still fails: the probe file finds out.
+    out = Path("/sys/radiance-report-test/report.html")
+    assert main(["report", str(rendered), "--out", str(out)]) == 2
+    assert "cannot write" in _error_line(capsys)
+    assert not out.parent.exists()
+
+
+@pytest.mark.browser
+@pytest.mark.slow
+@needs_browser
 def test_reports_load_in_headless_chromium(report, comparison, tmp_path_factory):
     shots = tmp_path_factory.mktemp("screenshots")
-    with Chromium(CHROMIUM) as browser:
+    with chromium() as driver:
         for name, html in (("run", report), ("compare", comparison / "report.html")):
-            page = browser.load(html.resolve().as_uri())
-            images, problems = page.images(), page.problems()
-            page.screenshot(shots / f"{name}_first_screen.png")
-            page.screenshot(shots / f"{name}_full_page.png", full_page=True)
+            page = load(driver, html)
+            images, problems = page.images, page.problems
+            screenshot(driver, shots / f"{name}_first_screen.png")
+            screenshot(driver, shots / f"{name}_full_page.png", full_page=True)
             print(f"\n{name} report screenshots: {shots / f'{name}_first_screen.png'} and "
                   f"{shots / f'{name}_full_page.png'}")
             assert len(images) == len(_Page(html.read_text()).images) >= 5
@@ -154,7 +234,8 @@ def test_reports_load_in_headless_chromium(report, comparison, tmp_path_factory)
 
 
 def test_milestones_times_and_model_rows():
-    from radiance.report.build import epoch_seconds, milestone_epochs, model_rows
+    from radiance.report.epochs import epoch_seconds, milestone_epochs
+    from radiance.report.sources import model_rows
 
     assert milestone_epochs([1, 2, 3]) == [1, 2, 3]
     assert milestone_epochs(list(range(1, 21))) == [5, 10, 15, 20]
@@ -166,7 +247,8 @@ def test_milestones_times_and_model_rows():
 
 
 def test_comparison_tables_come_from_summary_md():
-    from radiance.report.build import Para, Table, markdown_blocks
+    from radiance.report.markdown import markdown_blocks
+    from radiance.report.page import Para, Table
 
     text = "# Comparison\n\nat equal epochs\n\n| model | PSNR 10 |\n|---|---:|\n| grid | 30.10 |\n| nerf | 25.00 |\n"
     assert markdown_blocks(text) == [Para("Comparison"), Para("at equal epochs"),
