@@ -1,7 +1,8 @@
-"""The scene frame of a capture (object centre, radius, up, forward-facing) and render paths through it.
+"""The scene frame of a capture (object centre, radius, up, forward-facing), the box to model, and the
+normalized device coordinates of a forward-facing capture. (Render paths through the frame: render.paths.)
 
 Pure numpy: cameras (camera.Camera, OpenCV axes: +x right, +y down, +z forward) and world points in,
-arrays and Cameras out; world units throughout. The rules, and why:
+arrays out; world units throughout. The rules, and why:
 
 - centre: the least-squares point nearest every camera's optical axis. People aim at what they photograph,
   so the axes of an inward-facing capture all pass near the object.
@@ -30,14 +31,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from radiance.camera import Camera, look_at, pixel_rays
+from radiance.camera import pixel_rays
 
 FORWARD_MAX_ANGLE_DEG = 40.0  # a 360 capture's axes span 180 degrees; the synth forward rig's 0
 FORWARD_MAX_SPREAD = 0.3  # camera spread / scene depth: synth's forward rig ~0.08, a 60-degree arc ~0.4
 POINT_PERCENTILE = 95.0
 RADIUS_MIN_FRACTION = 0.25  # a few points on a logo must not shrink the region to nothing
 FORWARD_BOUND_PERCENTILES = (5.0, 95.0)  # near / far over the cameras' bounds for the frustum box
-SPIRAL_TURNS, SPIRAL_Z_RATE, SPIRAL_FOCUS_DT = 2, 0.5, 0.75  # LLFF render_path_spiral's defaults
 
 
 @dataclass(frozen=True)
@@ -69,7 +69,7 @@ class SceneFrame:
 
 # ---------------------------------------------------------------- the frame
 
-def _centers_axes(cameras) -> tuple[np.ndarray, np.ndarray]:
+def centers_and_axes(cameras) -> tuple[np.ndarray, np.ndarray]:
     """(N, 3) camera centres and (N, 3) unit optical axes (+z), world."""
     return (np.stack([c.world_from_cam[:3, 3] for c in cameras]),
             np.stack([c.world_from_cam[:3, 2] for c in cameras]))
@@ -82,7 +82,7 @@ def axes_meeting_point(cameras) -> tuple[np.ndarray, float]:
     axes (a forward-facing rig) make the system singular: the condition number is then huge (or inf)
     and the point meaningless. Returns ((3,) world point, condition number).
     """
-    centers, axes = _centers_axes(cameras)
+    centers, axes = centers_and_axes(cameras)
     proj = np.eye(3)[None] - axes[:, :, None] * axes[:, None, :]
     lhs = proj.sum(0)
     cond = float(np.linalg.cond(lhs))
@@ -101,7 +101,7 @@ def mean_up(cameras) -> np.ndarray:
     up = ups.mean(0)
     if np.linalg.norm(up) > 1e-3:
         return up / np.linalg.norm(up)
-    centers = _centers_axes(cameras)[0]
+    centers = centers_and_axes(cameras)[0]
     normal = np.linalg.svd(centers - centers.mean(0))[2][2]
     return normal if normal @ up >= 0 else -normal
 
@@ -111,7 +111,7 @@ def is_forward_facing(cameras, bounds: np.ndarray | None = None) -> bool:
 
     bounds: (N, 2) near/far per camera (world units) or None; the median near is the scene depth.
     """
-    centers, axes = _centers_axes(cameras)
+    centers, axes = centers_and_axes(cameras)
     mean_axis = axes.mean(0)
     if len(cameras) < 2:
         return True  # one view looks one way
@@ -131,7 +131,7 @@ def is_forward_facing(cameras, bounds: np.ndarray | None = None) -> bool:
 
 def view_radius(cameras, center) -> float:
     """r_view: median camera distance to ``center`` x sin(half the narrower field of view) (world units)."""
-    centers = _centers_axes(cameras)[0]
+    centers = centers_and_axes(cameras)[0]
     dist = float(np.median(np.linalg.norm(centers - np.asarray(center), axis=1)))
     half_fov = np.median([min(math.atan(c.width / (2 * c.fx)), math.atan(c.height / (2 * c.fy))) for c in cameras])
     return dist * math.sin(half_fov)
@@ -146,7 +146,7 @@ def object_radius(cameras, center, points: np.ndarray | None = None) -> float:
     if points is None or len(points) == 0:
         # nothing but the photos bounds the object, and it may fill them corner to corner (NeRF-synthetic
         # objects do): the larger of r_view and half the median camera distance
-        dist = float(np.median(np.linalg.norm(_centers_axes(cameras)[0] - np.asarray(center), axis=1)))
+        dist = float(np.median(np.linalg.norm(centers_and_axes(cameras)[0] - np.asarray(center), axis=1)))
         return max(r_view, 0.5 * dist)
     r_points = float(np.percentile(np.linalg.norm(np.asarray(points) - np.asarray(center), axis=1),
                                    POINT_PERCENTILE))
@@ -245,124 +245,6 @@ def describe(f: SceneFrame | None) -> str:
     return f"centre {vec(f.center)}, radius {f.radius:.3g}, up {vec(f.up)}, {kind}"
 
 
-# ---------------------------------------------------------------- render paths
-
-def fit_plane(points: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Least-squares plane through (N, 3) points by SVD: (mean (3,), in-plane unit axes (2, 3), unit normal
-    (3,) of arbitrary sign). ValueError for fewer than 3 points or points on a line."""
-    points = np.asarray(points, np.float64)
-    if len(points) < 3:
-        raise ValueError(f"a plane needs at least 3 points, got {len(points)}")
-    mean = points.mean(0)
-    _, s, vt = np.linalg.svd(points - mean)
-    if s[1] < 1e-9 * max(s[0], 1e-300):
-        raise ValueError("the points lie on a line: no plane")
-    return mean, vt[:2], vt[2]
-
-
-def fit_circle(points: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
-    """Best circle through (N, 3) points: fit_plane, then an algebraic (Kasa) circle fit in the plane.
-
-    Solves x^2 + y^2 = 2 a x + 2 b y + c in least squares over the in-plane coordinates (x, y).
-    Returns (centre (3,), unit plane normal (3,) of arbitrary sign, radius); ValueError as fit_plane.
-    """
-    mean, axes, normal = fit_plane(points)
-    xy = (np.asarray(points, np.float64) - mean) @ axes.T
-    lhs = np.column_stack([2 * xy, np.ones(len(xy))])
-    (a, b, c), *_ = np.linalg.lstsq(lhs, (xy ** 2).sum(1), rcond=None)
-    return mean + a * axes[0] + b * axes[1], normal, float(math.sqrt(max(c + a * a + b * b, 0.0)))
-
-
-def path_intrinsics(cam: Camera, size: int = 0) -> tuple[float, float, int, int]:
-    """(fx, fy, width, height) of render-path cameras: ``cam``'s, resized to ``size`` pixels wide when size > 0
-    (principal points are centred)."""
-    scale = size / cam.width if size > 0 else 1.0
-    return cam.fx * scale, cam.fy * scale, round(cam.width * scale), round(cam.height * scale)
-
-
-def orbit_circle(cameras, frame: SceneFrame, around_center: bool = True) -> tuple[np.ndarray, np.ndarray, float]:
-    """(centre (3,), unit normal (3,) towards frame.up, radius) of the orbit through the camera centres.
-
-    The plane is fit_plane's through the centres (a hand-held loop's tilt is kept). around_center: the
-    circle's centre is frame.center projected into that plane and its radius the centres' mean in-plane
-    distance from it (the least-squares radius for a fixed centre), so the object stays at one distance
-    and turns at an even rate even when the walk was lopsided; else the free fit_circle.
-    """
-    centers = _centers_axes(cameras)[0]
-    if around_center:
-        mean, _, normal = fit_plane(centers)
-        middle = frame.center + ((mean - frame.center) @ normal) * normal
-        rel = centers - middle
-        radius = float(np.mean(np.linalg.norm(rel - np.outer(rel @ normal, normal), axis=1)))
-    else:
-        middle, normal, radius = fit_circle(centers)
-    if radius <= 0:
-        raise ValueError("the camera centres do not go around the object: no orbit")
-    return middle, (normal if normal @ frame.up >= 0 else -normal), radius
-
-
-def orbit_path(cameras, frame: SceneFrame, n_frames: int, size: int = 0, around_center: bool = True) -> list[Camera]:
-    """``n_frames`` Cameras evenly on orbit_circle(cameras, frame, around_center), each looking at frame.center.
-
-    Frame 0 sits at the first photo's angle and the path turns the way the photographer walked;
-    ``frame.up`` is up in every image. Intrinsics: path_intrinsics(cameras[0], size). Raises ValueError
-    when the centres do not define a plane.
-    """
-    centers = _centers_axes(cameras)[0]
-    middle, normal, radius = orbit_circle(cameras, frame, around_center)
-    e1 = centers[0] - middle
-    e1 -= (e1 @ normal) * normal
-    if np.linalg.norm(e1) < 1e-9 * radius:
-        e1 = np.cross(normal, [1.0, 0.0, 0.0] if abs(normal[0]) < 0.9 else [0.0, 1.0, 0.0])
-    e1 /= np.linalg.norm(e1)
-    e2 = np.cross(normal, e1)
-    rel = centers - middle
-    turn = np.sum(np.diff(np.unwrap(np.arctan2(rel @ e2, rel @ e1))))  # signed angle walked, radians
-    sign = 1.0 if turn >= 0 else -1.0
-    fx, fy, w, h = path_intrinsics(cameras[0], size)
-    out = []
-    for k in range(n_frames):
-        theta = sign * 2 * math.pi * k / n_frames
-        eye = middle + radius * (math.cos(theta) * e1 + math.sin(theta) * e2)
-        out.append(Camera(look_at(eye, frame.center, frame.up), fx, fy, w / 2, h / 2, w, h))
-    return out
-
-
-def spiral_path(cameras, bounds: np.ndarray, n_frames: int, size: int = 0, up=None) -> list[Camera]:
-    """``n_frames`` Cameras on an LLFF-style spiral through the photos' positions, for a forward-facing capture.
-
-    The mean pose looks along the mean optical axis, with ``up`` (default mean_up) orthogonalised against it.
-    In that frame the centres' offsets span [P10, P90] per axis (right, up, forward); the spiral runs round
-    the middle of that range, (r_right cos t, r_up sin t, r_fwd sin(t / 2)) with the radii its half-widths,
-    for t over SPIRAL_TURNS turns, so it never leaves where the photos were taken (LLFF centres it on the
-    mean pose with 90th-percentile radii, which overshoots a lopsided patch). Every frame looks at the
-    focus point ahead on the mean axis at depth 1 / ((1 - dt) / near + dt / far), dt 0.75, near 0.9 x the
-    smallest near bound, far 5 x the largest far bound: LLFF's choice, a depth weighted towards far in
-    disparity, which keeps parallax gentle. bounds: (N, 2) near/far, world units.
-    """
-    centers, axes = _centers_axes(cameras)
-    forward = axes.mean(0)
-    forward /= np.linalg.norm(forward)
-    up = mean_up(cameras) if up is None else np.asarray(up, np.float64)
-    up = up - (up @ forward) * forward
-    up /= np.linalg.norm(up)
-    right = np.cross(forward, up)  # OpenCV: right = forward x up (see camera.look_at)
-    rot = np.stack([right, up, forward])  # world -> (right, up, forward)
-    lo, hi = np.percentile((centers - centers.mean(0)) @ rot.T, [10, 90], axis=0)
-    origin = centers.mean(0) + 0.5 * (lo + hi) @ rot
-    radii = 0.5 * (hi - lo)
-    bounds = np.asarray(bounds, np.float64)
-    near, far = 0.9 * float(bounds[:, 0].min()), 5.0 * float(bounds[:, 1].max())
-    focus = origin + forward / ((1 - SPIRAL_FOCUS_DT) / near + SPIRAL_FOCUS_DT / far)
-    fx, fy, w, h = path_intrinsics(cameras[0], size)
-    out = []
-    for t in np.linspace(0.0, 2 * math.pi * SPIRAL_TURNS, n_frames, endpoint=False):
-        offset = radii * np.array([math.cos(t), math.sin(t), math.sin(SPIRAL_Z_RATE * t)])
-        eye = origin + offset @ rot
-        out.append(Camera(look_at(eye, focus, up), fx, fy, w / 2, h / 2, w, h))
-    return out
-
-
 # ---------------------------------------------------------------- normalized device coordinates
 
 NDC_NEAR_FRACTION = 0.75  # the NDC near plane at 0.75 x the smallest near bound (LLFF's bd_factor)
@@ -402,7 +284,7 @@ def ndc_space(cameras, bounds: np.ndarray) -> NdcSpace:
     """The NdcSpace of a forward-facing capture: the reference camera at the mean centre, looking along the
     mean optical axis with the mean down vector orthogonalised against it; near NDC_NEAR_FRACTION x the
     smallest near bound; scale from the median intrinsics. bounds: (N, 2) near/far, world units."""
-    centers, axes = _centers_axes(cameras)
+    centers, axes = centers_and_axes(cameras)
     z = axes.mean(0) / np.linalg.norm(axes.mean(0))
     y = np.stack([c.world_from_cam[:3, 1] for c in cameras]).mean(0)
     y -= (y @ z) * z

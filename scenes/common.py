@@ -13,6 +13,8 @@ from typing import Callable
 
 import numpy as np
 
+from radiance.images import srgb_to_linear
+
 
 @dataclass(frozen=True)
 class SceneSpec:
@@ -45,18 +47,6 @@ class SceneSpec:
 
 
 # ---------------------------------------------------------------- colour and textures
-
-def srgb_to_linear(c: np.ndarray) -> np.ndarray:
-    """sRGB-encoded values in [0, 1] -> linear RGB (IEC 61966-2-1), same shape."""
-    c = np.asarray(c, dtype=np.float64)
-    return np.where(c <= 0.04045, c / 12.92, ((c + 0.055) / 1.055) ** 2.4)
-
-
-def linear_to_srgb(c: np.ndarray) -> np.ndarray:
-    """Linear RGB -> sRGB-encoded values, clipped to [0, 1], same shape."""
-    c = np.clip(np.asarray(c, dtype=np.float64), 0.0, 1.0)
-    return np.where(c <= 0.0031308, 12.92 * c, 1.055 * c ** (1 / 2.4) - 0.055)
-
 
 def random_colours(rng: np.random.Generator, n: int, saturation=(0.5, 1.0), value=(0.35, 1.0)) -> np.ndarray:
     """(n, 3) float64 sRGB colours with uniformly random hue and the given saturation/value ranges."""

@@ -9,7 +9,8 @@ from radiance import camera, frame
 from radiance.camera import Camera
 from radiance.config import FieldConfig
 from radiance.field.grid import VoxelField
-from radiance.field.volume import ndc_rays, to_rays, world_t
+from radiance.field.volume import ndc_rays, world_t
+from radiance.render.image import to_rays
 
 
 def rig():
@@ -68,7 +69,7 @@ def test_ndc_field_renders_world_depth_of_a_wall():
 def test_auto_grid_puts_one_voxel_on_one_pixel_footprint():
     from types import SimpleNamespace
 
-    from radiance.train.fit import auto_grid_res
+    from radiance.train.grid_model import auto_grid_res
 
     box = np.array([[-1.0, -1.0, -0.5], [1.0, 1.0, 0.5]])
     cams = [Camera(camera.look_at(4.0 * np.array([np.cos(a), np.sin(a), 0.0]), [0, 0, 0]), 100.0, 100.0, 40.0,
