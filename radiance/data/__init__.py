@@ -1,1 +1,11 @@
-"""Datasets: cameras + images + split, read from every supported folder format behind one loader."""
+"""Datasets: cameras + images + split, read from every supported folder format behind one loader.
+
+``load_dataset(folder)`` detects the format (radiance.data.dataset lists them; one module each: synth, colmap,
+transforms, llff), decodes the pixels (radiance.data.pixels) and applies --masks (radiance.data.masks);
+``describe(folder)`` is what ``radiance info`` prints.
+"""
+
+from radiance.data.dataset import Dataset, load_dataset
+from radiance.data.describe import describe
+
+__all__ = ["Dataset", "describe", "load_dataset"]

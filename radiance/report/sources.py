@@ -94,7 +94,7 @@ def model_rows(summary) -> list[dict]:
 
 def load_data(run: RunFiles):
     """The run's dataset as the fit saw it (radiance.data.dataset.Dataset), or None when it cannot be read."""
-    from radiance.data.dataset import load_dataset
+    from radiance.data import load_dataset
 
     frame = run.config.get("frame") or {}
     try:

@@ -6,10 +6,10 @@ import json
 
 import numpy as np
 import pytest
-from test_dataset import make_cameras, make_colmap, make_instant_ngp, make_llff, make_synth, pixels, write_png
+from datasets import make_cameras, make_colmap, make_instant_ngp, make_llff, make_synth, pixels, write_png
 
 from radiance import camera, cli
-from radiance.data.dataset import load_dataset
+from radiance.data import load_dataset
 from radiance.errors import InputError
 
 

@@ -8,13 +8,13 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
-from test_dataset import make_colmap, make_llff, make_synth
+from datasets import make_colmap, make_llff, make_synth
 
 from radiance import camera, cli, frame
 from radiance.camera import Camera
-from radiance.data.dataset import load_dataset
+from radiance.data import load_dataset
 from radiance.errors import InputError
-from radiance.render.views import orbit_cameras, path_cameras
+from radiance.render.paths import orbit_cameras, orbit_path, path_cameras
 
 
 def test_colmap_frame_uses_the_points_and_the_box_is_centre_plus_minus_radius(tmp_path):
@@ -61,11 +61,11 @@ def test_info_prints_the_frame(tmp_path, capsys):
 def test_fit_flags_land_in_the_config(tmp_path):
     args = cli.build_parser().parse_args(["fit", str(tmp_path), "--out", str(tmp_path / "run"), "--center",
                                           "1,2,3", "--radius", "0.5", "--up", "0,0,1"])
-    cfg = cli._fit_config(args)
+    cfg = cli.fit_config(args)
     assert (cfg.frame.center, cfg.frame.radius, cfg.frame.up) == ((1.0, 2.0, 3.0), 0.5, (0.0, 0.0, 1.0))
     assert json.loads(cfg.to_json())["frame"] == {"center": [1.0, 2.0, 3.0], "radius": 0.5, "up": [0.0, 0.0, 1.0]}
     args = cli.build_parser().parse_args(["fit", str(tmp_path), "--out", str(tmp_path / "run"), "--center=-1,2,3"])
-    assert cli._fit_config(args).frame.center == (-1.0, 2.0, 3.0)  # a leading minus needs the = form
+    assert cli.fit_config(args).frame.center == (-1.0, 2.0, 3.0)  # a leading minus needs the = form
 
 
 @pytest.mark.parametrize("flag,value", [("--center", "1,2"), ("--center", "a,b,c"), ("--radius", "0"),
@@ -103,7 +103,7 @@ def test_render_path_picks_orbit_for_real_captures_and_keeps_synth_orbits(tmp_pa
     make_llff(tmp_path / "llff")
     ds = load_dataset(tmp_path / "llff")
     got = path_cameras(ds, "auto", ds.frame.center, 8)
-    want = frame.orbit_path(ds.cameras, ds.frame, 8)
+    want = orbit_path(ds.cameras, ds.frame, 8)
     assert all(np.allclose(a.world_from_cam, b.world_from_cam) for a, b in zip(got, want))
     synth = replace(ds, format="synth")
     got = path_cameras(synth, "auto", np.zeros(3), 8, size=10)

@@ -10,7 +10,7 @@ import pytest
 
 from radiance import camera
 from radiance.cli import main
-from radiance.data.dataset import load_dataset
+from radiance.data import load_dataset
 from scenes import SCENES, room
 
 ARGS = ["--views", "4", "--test-views", "1", "--res", "32", "--spp", "4", "--seed", "5"]
