@@ -1,7 +1,7 @@
 """``radiance compare``: fit several models on one dataset and summarise quality against epochs and time.
 
-COMPARE/<model>/ are ordinary run folders (one ``radiance fit`` each, in a child process so each model's
-peak memory is its own). COMPARE/summary.md and summary.json hold held-out PSNR / SSIM at the requested
+COMPARE/<model>/ are ordinary run folders (one fit each, radiance.stages.run_fit in a child process so
+each model's peak memory is its own). COMPARE/summary.md and summary.json hold held-out PSNR / SSIM at the requested
 epochs, training time to each (evaluations excluded), rays and samples per second and peak memory;
 psnr_vs_time.png plots every evaluation; side_by_side.png shows one held-out view (truth, then each model).
 With ``budget_minutes`` every model trains for at most that long: a model it stops is compared at equal
@@ -10,20 +10,21 @@ time, and the summary says which comparison was made and why.
 
 from __future__ import annotations
 
-import PIL.Image  # noqa: F401  (before anything that may import pycolmap: see TRAPS.md)
+import PIL.Image  # noqa: F401  (before anything that may import pycolmap: after it, Pillow's PNG writes abort)
 import json
-import os
-import subprocess
-import sys
+import logging
 import time
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 
 import numpy as np
 
-from radiance.errors import InputError
+from radiance.config import RunConfig
+from radiance.errors import InputError, Interrupted, StageError
+from radiance.files import write_text
 
 MODELS = ("grid", "nerf")
+log = logging.getLogger(__name__)
 
 
 @dataclass(frozen=True)
@@ -58,33 +59,57 @@ def parse_epochs(text: str) -> list[int]:
     return epochs
 
 
-def fit_model(data: Path, model: str, run_dir: Path, epochs: int, budget: float | None, preset: str,
-              flags: list[str], progress: bool) -> ModelRun:
-    """``radiance fit`` of one model in a child process; InputError when it fails."""
-    cmd = [sys.executable, "-m", "radiance.cli", "fit", str(data), "--out", str(run_dir), "--model", model,
-           "--epochs", str(epochs), "--preset", preset, *flags]
-    if budget:
-        cmd += ["--budget", str(budget)]
-    if not progress:
-        cmd.append("--no-progress")
-    print(f"[{model}] radiance {' '.join(cmd[3:])}", flush=True)
+def _fit_in_child(cfg_json: str, run_dir: str, progress: bool) -> tuple[str, float]:
+    """Fit in this child process: ('done', its peak resident memory in GiB) or ('interrupted', signal)."""
+    import resource
+
+    from radiance import log as logs
+    from radiance.stages import run_fit
+
+    logs.configure()
+    try:
+        run_fit(RunConfig.from_json(cfg_json), Path(run_dir), resume=False, progress=progress, announce=log.info)
+    except Interrupted as exc:  # its signal, not the exception: the parent raises its own
+        return "interrupted", exc.signum
+    return "done", resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 2**20  # KiB on Linux
+
+
+def fit_model(cfg: RunConfig, run_dir: Path, progress: bool) -> ModelRun:
+    """Fit ``cfg`` into ``run_dir`` in a fresh child process (spawned: no Dr.Jit state is shared).
+
+    Raises the child's InputError, Interrupted when a signal stopped it, StageError when it failed or died.
+    """
+    from concurrent.futures import ProcessPoolExecutor
+    from concurrent.futures.process import BrokenProcessPool
+    from multiprocessing import get_context
+
+    budget = cfg.fit.budget_minutes
+    log.info(f"[{cfg.model}] fitting {cfg.data} into {run_dir}: {cfg.fit.epochs} epochs"
+             + (f" or {budget:g} minutes" if budget else ""))
     t0 = time.perf_counter()
-    proc = subprocess.Popen(cmd)
-    _, status, usage = os.wait4(proc.pid, 0)  # this child's own resource use (peak memory)
-    proc.returncode = os.waitstatus_to_exitcode(status)
-    wall = time.perf_counter() - t0
-    if proc.returncode != 0:
-        raise InputError(f"fitting {model} into {run_dir} failed (exit {proc.returncode}); see its message above")
-    from radiance.train.fit import read_metrics
+    try:
+        with ProcessPoolExecutor(max_workers=1, mp_context=get_context("spawn")) as pool:
+            outcome, value = pool.submit(_fit_in_child, cfg.to_json(), str(run_dir), progress).result()
+    except (InputError, KeyboardInterrupt):
+        raise
+    except BrokenProcessPool as exc:
+        raise StageError(f"fitting {cfg.model} into {run_dir}: the fitting process died; see its messages "
+                         "above") from exc
+    except Exception as exc:
+        raise StageError(f"fitting {cfg.model} into {run_dir} failed ({type(exc).__name__}: {exc})") from exc
+    if outcome == "interrupted":
+        raise Interrupted(int(value))
+    from radiance.train.records import read_metrics
 
     records = read_metrics(run_dir)
-    stopped = bool(budget) and bool(records) and (records[-1].epoch < epochs or records[-1].epoch_fraction < 1)
-    return ModelRun(model, str(run_dir), wall, usage.ru_maxrss / 2**20, stopped)
+    stopped = bool(budget) and bool(records) and (records[-1].epoch < cfg.fit.epochs
+                                                  or records[-1].epoch_fraction < 1)
+    return ModelRun(cfg.model, str(run_dir), time.perf_counter() - t0, value, stopped)
 
 
 def model_summary(run: ModelRun, epochs: list[int]) -> dict:
     """JSON-ready figures of one run: metrics at the requested epochs (None when not reached) and the end."""
-    from radiance.train.fit import read_metrics
+    from radiance.train.records import read_metrics
 
     records = read_metrics(Path(run.run_dir))
     whole = {r.epoch: r for r in records if r.epoch_fraction >= 1}
@@ -159,52 +184,57 @@ def plot_curves(path: Path, runs: dict[str, dict]) -> None:
 
 def side_by_side(path: Path, runs: dict[str, dict]) -> str:
     """Truth and each model's render of the first held-out view, left to right, as one PNG; its name."""
-    import imageio.v3 as iio
-
-    from radiance.train import fit
-    from radiance.render.views import to_uint8
-    from radiance.field.volume import render_image
+    from radiance.images import to_uint8, write_png
+    from radiance.render.image import render_image
+    from radiance.train.checkpoint import latest_epoch
+    from radiance.train.run import load_run, restore_run
 
     first = next(iter(runs.values()))
-    cfg, dataset = fit.load_run(Path(first["run_dir"]))
+    cfg, dataset = load_run(Path(first["run_dir"]))
     if len(dataset.test) == 0:
         raise InputError(f"{cfg.data}: no held-out views to compare")
     view = dataset.test[0]
     panels = [dataset.images[view]]
     for r in runs.values():
         run_dir = Path(r["run_dir"])
-        cfg, ds = fit.load_run(run_dir)
-        field, _, background = fit.restore_run(run_dir, cfg, ds, fit.latest_epoch(run_dir))
+        cfg, ds = load_run(run_dir)
+        field, _, background = restore_run(run_dir, cfg, ds, latest_epoch(run_dir))
         panels.append(render_image(field, ds.cameras[view], background, cfg.render.chunk_rays)[0])
     gap = np.ones((panels[0].shape[0], 4, 3), dtype=np.float32)
     row = np.concatenate([p for panel in panels for p in (panel, gap)][:-1], axis=1)
-    iio.imwrite(path, to_uint8(row))
+    write_png(path, to_uint8(row))
     return dataset.names[view]
 
 
-def compare(data, models: list[str], out, epochs: list[int], budget: float | None = None, preset: str = "default",
-            flags: dict[str, list[str]] | None = None, progress: bool = True) -> Path:
-    """Fit each model into out/<model>/ and write the summary, plot and side-by-side image; returns out.
+def compare(data, configs: dict[str, RunConfig], out, epochs: list[int], progress: bool = True) -> Path:
+    """Fit each model's config on ``data`` into out/<model>/ and write the summary, plot and side-by-side
+    image; returns out.
 
-    epochs: epochs to report (each model trains max(epochs), or until ``budget`` minutes of training);
-    flags: extra ``radiance fit`` flags per model name.
+    configs: model name -> its RunConfig (data and epochs are set here); epochs: epochs to report (each
+    model trains max(epochs), or until its fit.budget_minutes of training).
     """
     out, data = Path(out), Path(data).resolve()
-    from radiance.train.fit import latest_epoch
+    from radiance.data import describe
+    from radiance.stages import latest_epoch
 
-    for model in models:
+    describe(data)  # a missing or unreadable dataset fails here, before anything is written
+
+    for model in configs:
         if latest_epoch(out / model):
             raise InputError(f"{out / model} already holds a fit; choose another --out or delete it")
+    configs = {m: replace(cfg, data=str(data), fit=replace(cfg.fit, epochs=max(epochs))) for m, cfg in configs.items()}
+    budget = max(cfg.fit.budget_minutes for cfg in configs.values()) or None
     out.mkdir(parents=True, exist_ok=True)
-    runs = {}
-    for model in models:
-        run = fit_model(data, model, out / model, max(epochs), budget, preset, (flags or {}).get(model, []), progress)
-        runs[model] = model_summary(run, epochs)
+    runs = {m: model_summary(fit_model(cfg, out / m, progress), epochs) for m, cfg in configs.items()}
     kind, reason = comparison_kind(runs, budget)
-    summary = {"data": str(data), "models": models, "epochs": epochs, "budget_minutes": budget, "comparison": kind,
-               "reason": reason, "plot": "psnr_vs_time.png", "side_by_side": "side_by_side.png", "runs": runs}
+    summary = {"data": str(data), "models": list(configs), "epochs": epochs, "budget_minutes": budget,
+               "comparison": kind, "reason": reason, "plot": "psnr_vs_time.png", "side_by_side": "side_by_side.png",
+               "runs": runs}
     plot_curves(out / summary["plot"], runs)
+    from radiance import backend
+
+    backend.use_variant(next(iter(configs.values())).device)
     summary["view"] = side_by_side(out / summary["side_by_side"], runs)
-    (out / "summary.json").write_text(json.dumps(summary, indent=2))
-    (out / "summary.md").write_text(summary_markdown(summary))
+    write_text(out / "summary.json", json.dumps(summary, indent=2))
+    write_text(out / "summary.md", summary_markdown(summary))
     return out

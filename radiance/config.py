@@ -1,14 +1,21 @@
-"""RunConfig: every setting of a fit, as plain dataclasses (two levels deep), saved as JSON with each run."""
+"""RunConfig: every setting of a fit, as plain dataclasses (two levels deep), saved as JSON with each run.
+
+Each field is declared with ``setting`` (it has a command-line flag: help, parser, model, resume rule in
+its metadata; radiance.settings) or ``internal`` (set by presets and by the fit when it resolves an
+automatic value, never a flag).
+"""
 
 from __future__ import annotations
 
 import dataclasses
 import json
-import os
 from dataclasses import dataclass
 from pathlib import Path
 
 from radiance.errors import InputError
+from radiance.files import write_text
+from radiance.settings import (direction, folder, internal, positive_float, positive_int, radius, setting, vector3,
+                               weight, whole_number)
 
 
 AUTO_GRID_RES_MAX = 160  # 160^3 with 12 features and Adam's moments: 2.9 GiB peak on the 200-pixel table
@@ -19,135 +26,148 @@ AUTO_ENTROPY = 0.01  # with a background grid, from a quarter of the run: clears
 
 @dataclass
 class FieldConfig:
-    """Voxel grid + MLP decoder (DVGO-style).
+    """Voxel grid + MLP decoder (DVGO-style). Flags' help describes grid_res, outer_res and ndc.
 
-    grid_res: voxels along the box's longest axis at the end of training (cubic voxels); 0: one voxel per
-        pixel footprint at the object, at most AUTO_GRID_RES_MAX (resolved when the fit starts and saved).
-    grid_res_start: the same at the start (0: AUTO_START_FRACTION x grid_res); the grid grows in steps up
-        to grid_res (coarse to fine).
+    grid_res: 0 (the default) is resolved when the fit starts and saved: one voxel per pixel footprint at
+        the object, at most AUTO_GRID_RES_MAX.
+    grid_res_start: voxels along the longest axis at the start (0: AUTO_START_FRACTION x grid_res); the
+        grid grows in steps up to grid_res (coarse to fine).
     features: channels of the feature grid; hidden/layers: width and count of the decoder's hidden layers.
     view_freqs: positional-encoding frequencies of the viewing direction fed to the decoder.
     alpha_init: opacity of one first-resolution march step in an untrained grid (sets the softplus shift;
         small = empty). Keep it above FitConfig.weight_threshold, or no sample reaches the colour MLP.
-    outer_res: cells per axis of the background grid over the contracted space outside the box
-        (0: no background model, the box is all there is; -1: 64 for photos, 0 for datasets with a
-        known background colour such as synth renders); outer_samples: its samples per ray.
-    ndc: "on" models the scene in normalized device coordinates (forward-facing captures: samples linear in
-        disparity out to infinity, no background grid), "off" in the world box, "auto" on for a
-        forward-facing capture with near/far bounds. The NeRF baseline always uses its world box.
+    outer_res: -1 (the default) is auto: 64 for photos, 0 for datasets with a known background colour
+        such as synth renders; outer_samples: the background grid's samples per ray.
     """
 
-    grid_res: int = 0
-    grid_res_start: int = 0
-    features: int = 12
-    hidden: int = 32
-    layers: int = 2
-    view_freqs: int = 4
-    alpha_init: float = 4e-3
-    outer_res: int = -1
-    outer_samples: int = 64
-    ndc: str = "auto"
+    grid_res: int = setting(0, "final voxels along the box's longest axis", parse=positive_int, model="grid",
+                            default_text="one voxel per pixel footprint at the object, at most "
+                                         f"{AUTO_GRID_RES_MAX}")
+    grid_res_start: int = internal(0)
+    features: int = internal(12)
+    hidden: int = internal(32)
+    layers: int = internal(2)
+    view_freqs: int = internal(4)
+    alpha_init: float = internal(4e-3)
+    outer_res: int = setting(-1, "cells per axis of the background grid for what lies outside the box (floor, "
+                                 "walls, room); 0 = none", parse=whole_number, model="grid",
+                             default_text="64 for photos, 0 for renders with a known background")
+    outer_samples: int = internal(64)
+    ndc: str = setting("auto", "model the scene in normalized device coordinates, samples linear in disparity "
+                               "out to infinity (forward-facing captures, as LLFF); auto: on when every camera "
+                               "looks one way and the dataset has near/far bounds", choices=("auto", "on", "off"),
+                       model="grid")
 
 
 @dataclass
 class FitConfig:
-    """Optimisation schedule. Epoch = one shuffled pass over every training ray.
+    """Optimisation schedule. Epoch = one shuffled pass over every training ray. Flags' help describes
+    epochs, batch_rays, the loss weights, background, seed, budget_minutes, eval_every and exposure.
 
     upsample_epochs: epochs (fractions allowed) after which the grid doubles, until grid_res.
     step_ratio: ray-march step in voxels of the current grid.
     weight_threshold: samples whose compositing weight is below this skip the colour MLP.
     occupancy_threshold: a cell is empty when its (dilated) per-step opacity is below this.
     occupancy_every: steps between occupancy-grid refreshes; occupancy_start: epochs before the first.
-    distortion_weight: weight of mip-NeRF 360's distortion loss (concentrates each ray's weight); -1: auto,
-        AUTO_DISTORTION when a background grid is fitted (photos), 0 otherwise (resolved and saved).
-    entropy_weight: weight of the binary entropy of each ray's box-only opacity (with a background grid:
-        pushes the box to be either opaque or clear along every ray, so what lies behind the box is left to
-        the background grid instead of a faint haze in the box); -1: auto, AUTO_ENTROPY with a background
-        grid, 0 otherwise (resolved and saved). entropy_start: fraction of the run before it is switched
-        on (from the start it keeps the surfaces from forming: every ray's opacity starts small).
-    budget_minutes: stop training after this many minutes of training time (0: no limit); the stop
-        evaluates and checkpoints the partial epoch. exposure: learn a colour scale and offset per training
-        photo (phones change exposure between shots); held-out views are rendered without one.
-        eval_every: steps between extra held-out evaluations
-        inside an epoch (0: at epoch ends only), for finer quality-against-time curves.
+    distortion_weight, entropy_weight: -1 (the default) is auto: AUTO_DISTORTION / AUTO_ENTROPY when a
+        background grid is fitted (photos), 0 otherwise (resolved and saved). entropy_start: fraction of
+        the run before the entropy term is switched on (from the start it keeps the surfaces from
+        forming: every ray's opacity starts small).
+    budget_minutes: 0 = no limit; eval_every: 0 = at epoch ends only.
     """
 
-    epochs: int = 20
-    batch_rays: int = 16384
-    lr_grid: float = 0.1
-    lr_mlp: float = 1e-3
-    lr_decay: float = 0.1
-    tv_weight: float = 0.0
-    distortion_weight: float = -1.0
-    entropy_weight: float = -1.0
-    entropy_start: float = 0.25
-    upsample_epochs: tuple[float, ...] = (0.25, 0.5)
-    step_ratio: float = 0.5
-    weight_threshold: float = 1e-3
-    occupancy_threshold: float = 1e-3
-    occupancy_every: int = 16
-    occupancy_start: float = 0.1
-    background: str = "auto"
-    seed: int = 0
-    budget_minutes: float = 0.0
-    eval_every: int = 0
-    exposure: bool = False
+    epochs: int = setting(20, "epochs to train (on --resume: the new total)", parse=positive_int, on_resume=True)
+    batch_rays: int = setting(16384, "rays per step", parse=positive_int)
+    lr_grid: float = internal(0.1)
+    lr_mlp: float = internal(1e-3)
+    lr_decay: float = internal(0.1)
+    tv_weight: float = setting(0.0, "total-variation weight on the density grid (sparse captures)", name="--tv",
+                               parse=weight, model="grid", metavar="X")
+    distortion_weight: float = setting(-1.0, "distortion-loss weight (mip-NeRF 360; concentrates each ray's "
+                                             "weights)", name="--distortion", parse=weight, model="grid",
+                                       metavar="X", default_text=f"{AUTO_DISTORTION} with a background grid, else 0")
+    entropy_weight: float = setting(-1.0, "weight of the entropy of each ray's box-only opacity (clears the box's "
+                                          "haze in front of the background grid)", name="--entropy", parse=weight,
+                                    model="grid", metavar="X",
+                                    default_text=f"{AUTO_ENTROPY} with a background grid, else 0")
+    entropy_start: float = internal(0.25)
+    upsample_epochs: tuple[float, ...] = internal((0.25, 0.5))
+    step_ratio: float = internal(0.5)
+    weight_threshold: float = internal(1e-3)
+    occupancy_threshold: float = internal(1e-3)
+    occupancy_every: int = internal(16)
+    occupancy_start: float = internal(0.1)
+    background: str = setting("auto", "what the rays see past the field: auto (the dataset's own colour, as "
+                                      "synth renders have; else learned), white, black, or one learned colour",
+                              choices=("auto", "white", "black", "learned"))
+    seed: int = setting(0, "seed of the ray shuffling", parse=whole_number)
+    budget_minutes: float = setting(0.0, "stop after this much training time (evaluates and checkpoints the "
+                                         "partial epoch)", name="--budget", parse=positive_float, on_resume=True,
+                                    metavar="MINUTES", default_text="no limit")
+    eval_every: int = setting(0, "also evaluate the held-out views every STEPS steps (finer quality-against-time "
+                                 "curves)", parse=positive_int, metavar="STEPS", default_text="at epoch ends only")
+    exposure: bool = setting(False, "learn a colour scale and offset per photo (phones change exposure); "
+                                    "held-out views are rendered and scored without one")
 
 
 @dataclass
 class NerfConfig:
     """The MLP NeRF baseline (``model = "nerf"``); defaults are the paper's (Mildenhall et al. 2020).
 
-    pos_freqs, dir_freqs: positional-encoding frequencies of positions and view directions.
-    layers, width: the trunk; skip: trunk layer (0-based) after which the encoded position is concatenated
-        again (the reference code's skips=[4]); dir_width: the direction branch.
-    coarse_samples: stratified samples per ray; fine_samples: importance samples added for the fine net.
-    lr: Adam learning rate (decays by FitConfig.lr_decay over the run).
+    skip follows the reference code's skips=[4]; lr decays by FitConfig.lr_decay over the run.
     """
 
-    pos_freqs: int = 10
-    dir_freqs: int = 4
-    layers: int = 8
-    width: int = 256
-    skip: int = 4
-    dir_width: int = 128
-    coarse_samples: int = 64
-    fine_samples: int = 128
-    lr: float = 5e-4
+    pos_freqs: int = setting(10, "position encoding frequencies", parse=positive_int, model="nerf")
+    dir_freqs: int = setting(4, "direction encoding frequencies", parse=positive_int, model="nerf")
+    layers: int = setting(8, "trunk layers", name="--nerf-layers", parse=positive_int, model="nerf")
+    width: int = setting(256, "trunk width", name="--nerf-width", parse=positive_int, model="nerf")
+    skip: int = setting(4, "trunk layer (0-based) after which the encoded position is concatenated again",
+                        name="--nerf-skip", parse=whole_number, model="nerf")
+    dir_width: int = setting(128, "direction branch width", parse=positive_int, model="nerf")
+    coarse_samples: int = setting(64, "stratified samples per ray", parse=positive_int, model="nerf")
+    fine_samples: int = setting(128, "importance samples per ray, added for the fine network", parse=positive_int,
+                                model="nerf")
+    lr: float = setting(5e-4, "Adam learning rate", name="--nerf-lr", parse=positive_float, model="nerf",
+                        metavar="X")
 
 
 @dataclass
 class RenderConfig:
-    """Evaluation and orbit rendering."""
+    """Evaluation and orbit rendering: rays per render chunk, the orbit GIF's frames and width (0: the
+    photos'). ``radiance render`` takes its own flags (--frames, --no-orbit)."""
 
-    chunk_rays: int = 32768
-    orbit: bool = True
-    orbit_frames: int = 120
-    orbit_res: int = 0
+    chunk_rays: int = internal(32768)
+    orbit: bool = internal(True)
+    orbit_frames: int = internal(120)
+    orbit_res: int = internal(0)
 
 
 @dataclass
 class FrameConfig:
-    """Overrides of the scene frame found from the cameras (radiance.frame); None keeps the found value.
+    """Overrides of the scene frame found from the cameras (radiance.frame); None keeps the found value."""
 
-    center: (x, y, z) world point; radius: world units (the box is centre +- radius); up: world vector.
-    """
-
-    center: tuple[float, float, float] | None = None
-    radius: float | None = None
-    up: tuple[float, float, float] | None = None
+    center: tuple[float, float, float] | None = setting(
+        None, "object centre, world coordinates (write --center=-1,2,3 when X is negative)", parse=vector3,
+        metavar="X,Y,Z", default_text="where the optical axes meet")
+    radius: float | None = setting(None, "object region radius (world units): the box is centre +- R",
+                                   parse=radius, metavar="R", default_text="from the cameras")
+    up: tuple[float, float, float] | None = setting(None, "world up direction",
+                                                    parse=direction, metavar="X,Y,Z",
+                                                    default_text="the cameras' mean up")
 
 
 @dataclass
 class RunConfig:
-    """A whole run: data, device, field, fit and render settings."""
+    """A whole run: data, device, field, fit and render settings. data: the dataset folder (absolute)."""
 
-    data: str = ""
-    device: str = "cpu"
-    model: str = "grid"
-    downscale: int = 1
-    holdout_every: int | None = None
-    masks: str | None = None
+    data: str = internal("")
+    device: str = setting("cpu", "device to fit and render on", choices=("cpu", "cuda"), on_resume=True)
+    model: str = setting("grid", "voxel grid or the MLP NeRF baseline", choices=("grid", "nerf"), default_text="grid")
+    downscale: int = setting(1, "train on images reduced N times by area averaging", parse=positive_int)
+    holdout_every: int | None = setting(None, "hold out every Nth image", parse=positive_int,
+                                        default_text="the format's own split")
+    masks: str | None = setting(None, "per-photo object masks (white = object, <name>.png): fit the object alone "
+                                      "over a white background", parse=folder, metavar="DIR", default_text="none")
     field: FieldConfig = dataclasses.field(default_factory=FieldConfig)
     fit: FitConfig = dataclasses.field(default_factory=FitConfig)
     render: RenderConfig = dataclasses.field(default_factory=RenderConfig)
@@ -180,19 +200,17 @@ class RunConfig:
 
     @staticmethod
     def from_json(text: str) -> RunConfig:
+        """The config of ``to_json``; also a config.json of an older version: keys it lacks take their
+        defaults, except ``fit.entropy_weight`` (0: saved before the term existed, the run had none)."""
         raw = json.loads(text)
-        parts = {"field": FieldConfig, "fit": FitConfig, "render": RenderConfig, "nerf": NerfConfig,
-                 "frame": FrameConfig}
+        parts = {f.name: f.default_factory for f in dataclasses.fields(RunConfig) if dataclasses.is_dataclass(
+            f.default_factory)}
         kwargs = {k: v for k, v in raw.items() if k not in parts}
         for key, cls in parts.items():
             values = dict(raw.get(key, {}))
-            if key == "fit" and "upsample_epochs" in values:
-                values["upsample_epochs"] = tuple(values["upsample_epochs"])
             if key == "fit" and key in raw:
-                values.setdefault("entropy_weight", 0.0)  # saved before the term existed: the run had none
-            if key == "frame":
-                values.update({k: tuple(values[k]) for k in ("center", "up") if values.get(k) is not None})
-            kwargs[key] = cls(**values)
+                values.setdefault("entropy_weight", 0.0)
+            kwargs[key] = cls(**_tuples(cls, values))
         return RunConfig(**kwargs)
 
     @staticmethod
@@ -208,7 +226,10 @@ class RunConfig:
 
     def save(self, path: Path) -> None:
         """Write as JSON atomically (temporary file, then rename)."""
-        path = Path(path)
-        tmp = path.with_name(f".{path.name}.tmp")
-        tmp.write_text(self.to_json())
-        os.replace(tmp, path)
+        write_text(path, self.to_json())
+
+
+def _tuples(cls, values: dict) -> dict:
+    """``values`` with the JSON lists of ``cls``'s tuple-typed fields turned back into tuples."""
+    tuple_fields = {f.name for f in dataclasses.fields(cls) if "tuple" in str(f.type)}
+    return {k: tuple(v) if k in tuple_fields and isinstance(v, list) else v for k, v in values.items()}

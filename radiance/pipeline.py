@@ -2,40 +2,82 @@
 
 Layout: SCENE is the posed dataset (``radiance poses``), SCENE/run_<model>/ the run folder (``radiance
 fit`` and ``radiance render``), SCENE/report.html with report.md and report_files/ (``radiance report``).
-SCENE/run_state.json records the command line each stage last ran with.
+SCENE/run_state.json records the settings each stage last ran with: a JSON of its config (PosesOptions,
+the RunConfig, the render options, the report's paths).
 
-A stage is up to date when it finished with the same command line, its outputs all exist, and the oldest
-of them is newer than the newest of its inputs. Otherwise it runs, its outputs become newer than the
-next stage's inputs, and so that stage runs too. A fit interrupted part-way (or extended with a larger
---epochs) is resumed from its last checkpoint when nothing else changed; any other change fits afresh.
+A stage is up to date when it finished with the same settings, its outputs all exist, and the oldest of
+them is newer than the newest of its inputs. Otherwise it runs, its outputs become newer than the next
+stage's inputs, and so that stage runs too. A fit interrupted part-way (or extended with a larger
+epochs) is resumed from its last checkpoint when nothing else changed; any other change fits afresh. A
+run_state.json of an older version (which recorded command lines) reads as out of date: every stage runs.
 """
 
 from __future__ import annotations
 
 import json
-import os
-import shutil
+import logging
 import sys
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
-from typing import Callable
+from typing import TYPE_CHECKING
 
+from radiance.config import RunConfig
 from radiance.errors import InputError
+from radiance.files import check_writable, write_text
+from radiance.stages import clear_run, fit_summary, latest_epoch, run_fit, run_render
+
+if TYPE_CHECKING:
+    from radiance.poses import PosesOptions
 
 STATE = "run_state.json"
+STAGES = ("poses", "fit", "render", "report")
+log = logging.getLogger(__name__)
 
 
 @dataclass(frozen=True)
 class Stage:
-    """One step: its name, the ``radiance`` command line it runs, and the files it reads and writes.
+    """One step: its name, the settings it runs with (JSON-ready), and the files it reads and writes.
 
     inputs: files, or folders standing for themselves and every file inside them; outputs: files.
     """
 
     name: str
-    argv: tuple[str, ...]
+    settings: dict
     inputs: tuple[Path, ...]
     outputs: tuple[Path, ...]
+
+
+@dataclass(frozen=True)
+class RenderOptions:
+    """What the render stage is asked for (radiance.render.views.render_run); frames None: the run's own."""
+
+    orbit: bool = True
+    frames: int | None = None
+    path: str = "auto"
+
+
+@dataclass(frozen=True)
+class RunOptions:
+    """What ``radiance run`` was asked for. fit: the requested RunConfig (preset and flags); its data and,
+    with ``res`` (longest side in pixels of the training images), its downscale are filled in when the
+    fit's turn comes."""
+
+    photos: Path
+    scene: Path
+    poses: PosesOptions
+    fit: RunConfig
+    res: int | None = None
+    render: RenderOptions = field(default_factory=RenderOptions)
+    progress: bool = True
+
+    @property
+    def run_dir(self) -> Path:
+        return self.scene / f"run_{self.fit.model}"
+
+
+def as_settings(values: dict) -> dict:
+    """``values`` as run_state.json gives them back (paths as text, tuples as lists), so they compare equal."""
+    return json.loads(json.dumps(values, default=str))
 
 
 def newest_mtime(paths) -> float:
@@ -67,7 +109,7 @@ def is_fresh(stage: Stage) -> bool:
 
 
 class State:
-    """SCENE/run_state.json: {stage: {"argv": [...], "done": bool}}, rewritten atomically."""
+    """SCENE/run_state.json: {stage: {"settings": {...}, "done": bool}}, rewritten atomically."""
 
     def __init__(self, scene: Path):
         self.path = scene / STATE
@@ -76,45 +118,28 @@ class State:
         except ValueError:
             self.data = {}  # unreadable bookkeeping: every stage simply runs again
 
+    def settings(self, name: str):
+        """The settings ``name`` last ran with, or None (never ran, or an older version's record)."""
+        return self.data.get(name, {}).get("settings")
+
     def matches(self, stage: Stage) -> bool:
-        entry = self.data.get(stage.name, {})
-        return entry.get("done", False) and entry.get("argv") == list(stage.argv)
+        return self.data.get(stage.name, {}).get("done", False) and self.settings(stage.name) == stage.settings
 
     def mark(self, stage: Stage, done: bool) -> None:
-        self.data[stage.name] = {"argv": list(stage.argv), "done": done}
-        tmp = self.path.with_name(f".{STATE}.tmp")
-        tmp.write_text(json.dumps(self.data, indent=1))
-        os.replace(tmp, self.path)
+        self.data[stage.name] = {"settings": stage.settings, "done": done}
+        write_text(self.path, json.dumps(self.data, indent=1))
 
 
-@dataclass(frozen=True)
-class RunOptions:
-    """What ``radiance run`` was asked for. poses_flags / fit_flags / render_flags: extra command-line
-    words for those stages; res: longest side (px) of the training images, or None; epochs: None = the
-    preset's own."""
-
-    photos: Path
-    scene: Path
-    model: str | None = None
-    epochs: int | None = None
-    res: int | None = None
-    poses_flags: tuple[str, ...] = ()
-    fit_flags: tuple[str, ...] = ()
-    render_flags: tuple[str, ...] = ()
-    progress: bool = True
-
-    @property
-    def run_dir(self) -> Path:
-        return self.scene / f"run_{self.model or 'grid'}"
-
+# ---------------------------------------------------------------- the stages
 
 def poses_stage(o: RunOptions) -> Stage:
-    from radiance.poses.sfm import list_photo_files
+    from radiance.poses import list_photo_files
 
     photos, _ = list_photo_files(o.photos)  # InputError (one line) for a missing or empty folder
     outs = [o.scene / "sparse" / "0" / f for f in ("cameras.bin", "images.bin", "points3D.bin")]
-    return Stage("poses", ("poses", str(o.photos), "--out", str(o.scene), *o.poses_flags),
-                 (o.photos, *photos), (*outs, o.scene / "poses_bounds.npy", o.scene / "transforms.json"))
+    settings = as_settings({"photos": str(o.photos), "scene": str(o.scene), **asdict(o.poses)})
+    return Stage("poses", settings, (o.photos, *photos),
+                 (*outs, o.scene / "poses_bounds.npy", o.scene / "transforms.json"))
 
 
 def downscale_for(scene: Path, res: int) -> int:
@@ -130,89 +155,74 @@ def downscale_for(scene: Path, res: int) -> int:
     return max(1, -(-longest // res))
 
 
-def configured_epochs(run_dir: Path) -> int | None:
-    """fit.epochs of RUN/config.json, or None when there is none."""
-    try:
-        return int(json.loads((run_dir / "config.json").read_text())["fit"]["epochs"])
-    except (OSError, ValueError, KeyError, TypeError):
-        return None
+def fit_config(o: RunOptions) -> RunConfig:
+    """The fit's RunConfig: the requested one on SCENE, its downscale from ``res`` (needs the posed images)."""
+    cfg = replace(o.fit, data=str(o.scene.resolve()))
+    return replace(cfg, downscale=downscale_for(o.scene, o.res)) if o.res is not None else cfg
 
 
-def fit_stage(o: RunOptions, poses: Stage) -> Stage:
-    extra = list(o.fit_flags)
-    if o.res is not None:
-        extra += ["--downscale", str(downscale_for(o.scene, o.res))]
-    if o.model is not None:
-        extra += ["--model", o.model]
-    if o.epochs is not None:
-        extra += ["--epochs", str(o.epochs)]
-    epochs = o.epochs or configured_epochs(o.run_dir) or 0
-    if any(f.startswith("--budget") for f in o.fit_flags):  # a budget may stop the fit before its last epoch
-        epochs = latest_epoch(o.run_dir)
+def fit_stage(o: RunOptions, poses: Stage, cfg: RunConfig) -> Stage:
+    # a budget may stop the fit before its last epoch: the newest checkpoint is then the output
+    epochs = latest_epoch(o.run_dir) if cfg.fit.budget_minutes > 0 else cfg.fit.epochs
     outs = (o.run_dir / "metrics.json", o.run_dir / "config.json", o.run_dir / "ckpt" / f"epoch_{epochs:03d}.npz")
-    return Stage("fit", ("fit", str(o.scene), "--out", str(o.run_dir), *extra), (*poses.outputs, o.scene / "images"),
-                 outs)
+    return Stage("fit", as_settings(asdict(cfg)), (*poses.outputs, o.scene / "images"), outs)
 
 
 def render_stage(o: RunOptions, fit: Stage) -> Stage:
     outs = [o.run_dir / "render" / "test" / "index.json"]
-    if "--no-orbit" not in o.render_flags:
+    if o.render.orbit:
         outs.append(o.run_dir / "render" / "orbit.gif")
-    return Stage("render", ("render", str(o.run_dir), *o.render_flags), fit.outputs, tuple(outs))
+    settings = as_settings({"run": str(o.run_dir), "device": o.fit.device, **asdict(o.render)})
+    return Stage("render", settings, fit.outputs, tuple(outs))
 
 
 def report_stage(o: RunOptions, poses: Stage, fit: Stage, render: Stage) -> Stage:
     html = o.scene / "report.html"
-    return Stage("report", ("report", str(o.run_dir), "--out", str(html)),
+    return Stage("report", as_settings({"source": str(o.run_dir), "out": str(html)}),
                  (*poses.outputs, *fit.outputs, *render.outputs), (html, html.with_suffix(".md")))
 
 
-def build_stage(name: str, o: RunOptions, poses: Stage) -> Stage:
-    """The stage called ``name``. Built when its turn comes: fit's argv needs the posed images' size (--res)
-    and its outputs the epoch count, which config.json holds once a fit has started."""
+def build_stage(name: str, o: RunOptions, poses: Stage) -> tuple[Stage, RunConfig | None]:
+    """The stage called ``name`` (and for the later ones, the fit's RunConfig). Built when its turn comes:
+    the fit's config needs the posed images' size (``res``)."""
     if name == "poses":
-        return poses
-    fit = fit_stage(o, poses)
+        return poses, None
+    cfg = fit_config(o)
+    fit = fit_stage(o, poses, cfg)
     if name == "fit":
-        return fit
+        return fit, cfg
     render = render_stage(o, fit)
-    return render if name == "render" else report_stage(o, poses, fit, render)
+    return (render if name == "render" else report_stage(o, poses, fit, render)), cfg
 
 
-def latest_epoch(run_dir: Path) -> int:
-    """Newest checkpoint epoch in RUN/ckpt (0 when none); fit.latest_epoch without importing drjit."""
-    names = [p.stem for p in (run_dir / "ckpt").glob("epoch_*.npz")]
-    return max((int(n[6:]) for n in names if n[6:].isdigit()), default=0)
+def without_epochs(settings) -> dict | None:
+    """A fit's recorded settings but fit.epochs (a fit may be extended), or None when there are none."""
+    if not isinstance(settings, dict) or not isinstance(settings.get("fit"), dict):
+        return None
+    return {**settings, "fit": {k: v for k, v in settings["fit"].items() if k != "epochs"}}
 
 
-def fit_plan(stage: Stage, state: State, o: RunOptions) -> tuple[str, tuple[str, ...]]:
-    """('skip' | 'resume' | 'fresh', argv to run). Resume needs the same command line (but --epochs), an
-    unchanged dataset since the fit began (config.json) and a target no smaller than the checkpoints."""
+def fit_plan(stage: Stage, state: State, o: RunOptions, cfg: RunConfig) -> str:
+    """'skip' | 'resume' | 'fresh'. Resume needs the same settings (but the epochs), an unchanged dataset
+    since the fit began (config.json) and a target no smaller than the checkpoints."""
     if state.matches(stage) and is_fresh(stage):
-        return "skip", stage.argv
-    entry = state.data.get("fit", {})
-
-    def without_epochs(argv):
-        argv = list(argv)
-        return argv[:argv.index("--epochs")] + argv[argv.index("--epochs") + 2:] if "--epochs" in argv else argv
-
+        return "skip"
     done = latest_epoch(o.run_dir)
     config = o.run_dir / "config.json"
-    target = o.epochs or configured_epochs(o.run_dir) or 0
-    if (done and without_epochs(entry.get("argv", [])) == without_epochs(stage.argv) and config.is_file()
-            and newest_mtime(stage.inputs) <= config.stat().st_mtime_ns and target >= done):
-        return "resume", ("fit", "--resume", str(o.run_dir), "--epochs", str(target),
-                          *(["--no-progress"] if not o.progress else []))
-    return "fresh", (*stage.argv, *(["--no-progress"] if not o.progress else []))
+    if (done and without_epochs(state.settings("fit")) == without_epochs(stage.settings) and config.is_file()
+            and newest_mtime(stage.inputs) <= config.stat().st_mtime_ns and cfg.fit.epochs >= done):
+        return "resume"
+    return "fresh"
 
+
+# ---------------------------------------------------------------- running
 
 class Progress:
-    """One display across the stages: a bar of finished stages on a terminal, plain lines elsewhere."""
+    """One display across the stages: a bar of finished stages on a terminal, and a log line per stage."""
 
     def __init__(self, total: int, enabled: bool):
         from tqdm import tqdm
 
-        self.tqdm = tqdm
         self.bar = tqdm(total=total, desc="radiance run", unit="stage", position=0, leave=True, file=sys.stderr,
                         disable=not (enabled and sys.stderr.isatty()),
                         bar_format="{desc}: {n_fmt}/{total_fmt} stages |{bar:24}| {elapsed} {postfix}")
@@ -220,7 +230,7 @@ class Progress:
 
     def say(self, k: int, name: str, text: str) -> None:
         self.bar.set_postfix_str(name, refresh=True)
-        self.tqdm.write(f"[{k}/{self.total}] {name}: {text}", file=sys.stderr)
+        log.info(f"[{k}/{self.total}] {name}: {text}")
 
     def step(self) -> None:
         self.bar.update(1)
@@ -229,36 +239,71 @@ class Progress:
         self.bar.close()
 
 
-def run_pipeline(o: RunOptions, runner: Callable[[list[str]], int]) -> Path:
-    """Run the stages that are out of date with ``runner(argv) -> exit status``; returns the report path.
+def run_stage(name: str, o: RunOptions, plan: str, cfg: RunConfig | None) -> str:
+    """Run stage ``name`` (plan 'run', 'fresh' or 'resume'); returns its result line(s)."""
+    if name == "poses":
+        from radiance.poses import format_summary, run_poses
 
-    Raises InputError for bad input, or when a stage exits non-zero.
+        return format_summary(run_poses(o.photos, o.scene, o.poses))
+    if name == "fit":
+        if plan == "resume":
+            target = cfg.fit.epochs
+            cfg = RunConfig.load(o.run_dir / "config.json")
+            cfg.fit.epochs = target
+        result = run_fit(cfg, o.run_dir, resume=plan == "resume", progress=o.progress, announce=log.info)
+        return fit_summary(result, o.run_dir)
+    if name == "render":
+        out, metrics = run_render(o.run_dir, cfg.device, orbit=o.render.orbit, frames=o.render.frames,
+                                  path=o.render.path, progress=o.progress)
+        return f"{metrics}\nrenders written to {out}"
+    from radiance.report import write_report
+
+    html, md = write_report(o.run_dir, o.scene / "report.html")
+    return f"report written to {html} (Markdown: {md})"
+
+
+def describe(name: str, o: RunOptions, plan: str, cfg: RunConfig | None) -> str:
+    """What stage ``name`` is about to do, in words."""
+    if name == "poses":
+        return f"running: {o.photos} -> {o.scene} ({o.poses.matcher} matching)"
+    if name == "fit" and plan == "resume":
+        return f"resuming: {o.run_dir} from epoch {latest_epoch(o.run_dir)} to {cfg.fit.epochs}"
+    if name == "fit":
+        return f"running: {cfg.model} fit of {o.scene} into {o.run_dir}, {cfg.fit.epochs} epochs"
+    return f"running: {o.run_dir} -> " + (str(o.run_dir / "render") if name == "render" else
+                                          str(o.scene / "report.html"))
+
+
+def run_pipeline(o: RunOptions) -> Path:
+    """Run the stages that are out of date; returns the report path.
+
+    Raises InputError for bad input (a stage's own InputError names the stage), and whatever a stage
+    raises otherwise (StageError, radiance.errors.Interrupted); the stage is then left marked unfinished.
     """
-    from radiance.cli import check_writable
-
     poses = poses_stage(o)  # a missing or empty PHOTOS fails here, before anything is written
     check_writable(o.scene)
     o.scene.mkdir(parents=True, exist_ok=True)
     state = State(o.scene)
-    progress = Progress(4, o.progress)
+    progress = Progress(len(STAGES), o.progress)
     try:
-        for k, name in enumerate(("poses", "fit", "render", "report"), start=1):
-            stage = build_stage(name, o, poses)
-            plan, argv = fit_plan(stage, state, o) if name == "fit" else \
-                ("skip" if state.matches(stage) and is_fresh(stage) else "run", stage.argv)
+        for k, name in enumerate(STAGES, start=1):
+            stage, cfg = build_stage(name, o, poses)
+            if name == "fit":
+                plan = fit_plan(stage, state, o, cfg)
+            else:
+                plan = "skip" if state.matches(stage) and is_fresh(stage) else "run"
             if plan == "skip":
                 progress.say(k, name, "up to date, skipped")
                 progress.step()
                 continue
             if plan == "fresh":
-                shutil.rmtree(o.run_dir, ignore_errors=True)  # the pipeline's own run folder: fit it anew
-            if name == "render" and not o.progress:
-                argv = (*argv, "--no-progress")
-            progress.say(k, name, ("resuming: " if plan == "resume" else "running: ") + "radiance " + " ".join(argv))
+                clear_run(o.run_dir, cfg.data, "radiance run")
+            progress.say(k, name, describe(name, o, plan, cfg))
             state.mark(stage, done=False)
-            status = runner(list(argv))
-            if status:
-                raise InputError(f"stage {name} failed (exit status {status}); fix the error above and re-run")
+            try:
+                log.info(run_stage(name, o, plan, cfg))
+            except InputError as exc:
+                raise InputError(f"stage {name}: {exc}") from exc
             state.mark(stage, done=True)
             progress.step()
     finally:

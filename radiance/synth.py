@@ -12,7 +12,8 @@ Output folder layout (dataset.py reads exactly this):
   bbox [[minx, miny, minz], [maxx, maxy, maxz]] (world: the object region; a room lies outside it),
   background [r, g, b] (sRGB in [0, 1]; null when a room fills the background), train and
   test (PNG file names, e.g. "train_000.png"), radiance_version. An existing OUT is replaced only when it
-  is empty or holds an earlier synth dataset (a manifest.json).
+  is empty or holds an earlier synth dataset and nothing else: the files its manifest's views name
+  (``dataset_files``); any other file (a run, notes) makes synth refuse, deleting nothing.
 
 The same arguments give byte-identical files: the rig's numpy RNG and each view's Mitsuba sampler seed
 derive from ``seed``. Everything is written to a temporary sibling folder renamed into place at the end.
@@ -32,6 +33,7 @@ import numpy as np
 from radiance import __version__, camera
 from radiance.camera import Camera
 from radiance.errors import InputError
+from radiance.images import linear_to_srgb, write_exr, write_png
 
 RIGS = ("orbit", "hemisphere", "forward")
 ORBIT_TRAIN_ELEVATIONS_DEG = (15.0, 45.0)  # train views alternate between two rings...
@@ -107,8 +109,6 @@ def near_far(depth: np.ndarray, cam: Camera, bbox) -> tuple[float, float]:
 
 def srgb8(linear: np.ndarray) -> np.ndarray:
     """(H, W, 3) uint8 sRGB-encoded image of a (H, W, 3) linear RGB image (clipped to [0, 1])."""
-    from scenes.common import linear_to_srgb
-
     return np.round(linear_to_srgb(linear) * 255.0).astype(np.uint8)
 
 
@@ -161,23 +161,28 @@ def depth_map(scene, cam: Camera) -> np.ndarray:
 
 # ---------------------------------------------------------------- files
 
-def write_exr(path: Path, image: np.ndarray) -> None:
-    """Write a (H, W, 3) linear RGB or (H, W) single-channel ("Y") float32 image as ZIP-compressed EXR."""
-    import OpenEXR
+METADATA_FILES = ("poses_bounds.npy", "transforms.json", "transforms_train.json", "transforms_test.json",
+                  "manifest.json")
+FOLDERS = ("images", "depth")
 
-    header = {"compression": OpenEXR.ZIP_COMPRESSION, "type": OpenEXR.scanlineimage}
-    channels = {"RGB" if image.ndim == 3 else "Y": np.ascontiguousarray(image, dtype=np.float32)}
-    with OpenEXR.File(header, channels) as f:
-        f.write(str(path))
+
+def view_files(name: str) -> tuple[str, str, str]:
+    """The files of one view, relative to the dataset folder: PNG, linear EXR, depth EXR."""
+    return f"images/{name}.png", f"images/{name}.exr", f"depth/{name}.exr"
+
+
+def dataset_files(manifest: dict) -> set[str]:
+    """Every file (relative, '/'-separated) a synth dataset with this manifest.json holds."""
+    names = [Path(n).stem for n in [*manifest.get("train", []), *manifest.get("test", [])]]
+    return {f for n in names for f in view_files(n)} | set(METADATA_FILES)
 
 
 def write_view(root: Path, name: str, image: np.ndarray, depth: np.ndarray) -> None:
     """PNG (sRGB 8-bit), linear EXR and depth EXR of one view, under ``root``."""
-    from PIL import Image
-
-    Image.fromarray(srgb8(image)).save(root / "images" / f"{name}.png")
-    write_exr(root / "images" / f"{name}.exr", image)
-    write_exr(root / "depth" / f"{name}.exr", depth)
+    png, exr, depth_exr = view_files(name)
+    write_png(root / png, srgb8(image))
+    write_exr(root / exr, image)
+    write_exr(root / depth_exr, depth)
 
 
 def write_json(path: Path, content: dict) -> None:
@@ -237,12 +242,33 @@ def check_args(scene: str, views: int, test_views: int, res: int, spp: int | Non
     return SCENES[scene]
 
 
-def temp_folder(out: Path) -> Path:
-    """A fresh temporary folder beside ``out``; InputError naming the folder when it cannot be made."""
+def check_replaceable(out: Path) -> None:
+    """InputError unless ``out`` is absent, an empty folder, or an earlier synth dataset and nothing else."""
     if out.exists() and not out.is_dir():
         raise InputError(f"output {out} exists and is not a folder")
-    if out.is_dir() and any(out.iterdir()) and not (out / "manifest.json").is_file():
-        raise InputError(f"output folder {out} is not empty and holds no synth dataset; choose another")
+    if not out.is_dir() or not any(out.iterdir()):
+        return
+    try:
+        ours = dataset_files(json.loads((out / "manifest.json").read_text()))
+    except (OSError, ValueError, AttributeError, TypeError):
+        raise InputError(f"output folder {out} is not empty and holds no synth dataset; choose another") from None
+    others = sorted(p.relative_to(out).as_posix() + ("/" if p.is_dir() else "") for p in out.rglob("*")
+                    if p.relative_to(out).as_posix() not in ours | set(FOLDERS) and not _holds_files(p))
+    if others:
+        more = f" and {len(others) - 1} more" if len(others) > 1 else ""
+        raise InputError(f"output folder {out} holds files radiance synth did not write ({others[0]}{more}); move "
+                         "them out or choose another folder")
+
+
+def _holds_files(path: Path) -> bool:
+    """Whether ``path`` is a folder with a file somewhere inside (those files are then named instead)."""
+    return path.is_dir() and any(p.is_file() for p in path.rglob("*"))
+
+
+def temp_folder(out: Path) -> Path:
+    """A fresh temporary folder beside ``out``; InputError naming the folder when it cannot be made or
+    ``out`` may not be replaced (check_replaceable)."""
+    check_replaceable(out)
     try:
         out.parent.mkdir(parents=True, exist_ok=True)
         return Path(tempfile.mkdtemp(prefix=f".{out.name}.", suffix=".tmp", dir=out.parent))
@@ -251,7 +277,9 @@ def temp_folder(out: Path) -> Path:
 
 
 def move_into_place(tmp: Path, out: Path) -> None:
-    """Replace ``out`` (absent, empty, or an earlier synth dataset) by ``tmp`` with renames."""
+    """Replace ``out`` (absent, empty, or an earlier synth dataset and nothing else: check_replaceable) by
+    ``tmp`` with renames; checked again here, since files may have arrived while ``tmp`` was rendered."""
+    check_replaceable(out)
     old = None
     if out.exists():
         old = out.with_name(f".{out.name}.old")
@@ -280,8 +308,8 @@ def synthesize(scene: str, out, views: int = 100, test_views: int = 25, res: int
     cams = make_views(spec, rig, views, test_views, res, seed)
     tmp = temp_folder(out)
     try:
-        (tmp / "images").mkdir()
-        (tmp / "depth").mkdir()
+        for folder in FOLDERS:
+            (tmp / folder).mkdir()
         mi_scene = load_scene(spec, next(iter(cams.values()))[0], spp)
         params = mi.traverse(mi_scene)
         bounds = {}

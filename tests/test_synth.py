@@ -34,6 +34,7 @@ def dataset(tmp_path_factory):
     return out
 
 
+@pytest.mark.slow
 def test_writes_every_file(dataset):
     files = sorted(p.relative_to(dataset).as_posix() for p in dataset.rglob("*") if p.is_file())
     expected = (["depth/" + n + ".exr" for n in NAMES] + [f"images/{n}.{e}" for n in NAMES for e in ("exr", "png")]
@@ -43,6 +44,7 @@ def test_writes_every_file(dataset):
     assert not any(p.name.startswith(".") for p in dataset.parent.iterdir())  # no temp folder left
 
 
+@pytest.mark.slow
 def test_images_png_exr_and_depth_agree(dataset):
     for n in NAMES:
         png = Image.open(dataset / "images" / f"{n}.png")
@@ -59,6 +61,7 @@ def test_images_png_exr_and_depth_agree(dataset):
         assert inner.any() and np.all(np.asarray(png)[1:-1, 1:-1][inner] == 255)
 
 
+@pytest.mark.slow
 def test_metadata(dataset):
     man = json.loads((dataset / "manifest.json").read_text())
     assert man["scene"] == "table" and man["rig"] == "hemisphere" and man["seed"] == 7
@@ -81,6 +84,7 @@ def test_metadata(dataset):
         assert [f["file_path"] for f in part["frames"]] == [f"images/{n}.png" for n in members]
 
 
+@pytest.mark.slow
 def test_depth_points_lie_in_bbox_and_on_the_slab(dataset):
     # Unprojected depth pixels are surface points: inside the scene's box, many on the slab top z = -0.5.
     cams, _ = camera.from_llff_rows(np.load(dataset / "poses_bounds.npy", allow_pickle=False))
@@ -96,6 +100,7 @@ def test_depth_points_lie_in_bbox_and_on_the_slab(dataset):
     assert on_slab > 100
 
 
+@pytest.mark.slow
 def test_same_seed_same_bytes(dataset, tmp_path):
     again = tmp_path / "again"
     assert main(["synth", "table", str(again), *ARGS]) == 0
@@ -104,6 +109,7 @@ def test_same_seed_same_bytes(dataset, tmp_path):
             assert (again / p.relative_to(dataset)).read_bytes() == p.read_bytes(), p.name
 
 
+@pytest.mark.slow
 def test_rerun_replaces_dataset_and_seed_changes_images(dataset, tmp_path):
     out = tmp_path / "ds"
     args = ["synth", "table", str(out), "--views", "1", "--test-views", "0", "--res", "16", "--spp", "4"]
@@ -112,6 +118,23 @@ def test_rerun_replaces_dataset_and_seed_changes_images(dataset, tmp_path):
     assert main([*args, "--seed", "2"]) == 0  # an earlier synth dataset is replaced
     assert (out / "images" / "train_000.png").read_bytes() != first
     assert sorted(p.name for p in tmp_path.iterdir()) == ["ds"]
+
+
+@pytest.mark.slow
+def test_rerun_over_a_dataset_holding_other_files_refuses_and_keeps_them(tmp_path, capsys):
+    out = tmp_path / "ds"
+    args = ["synth", "table", str(out), "--views", "1", "--test-views", "0", "--res", "8", "--spp", "4"]
+    assert main(args) == 0
+    (out / "run").mkdir()
+    (out / "run" / "config.json").write_text("{}")  # a fit kept inside the dataset folder
+    (out / "notes.txt").write_text("mine")
+    before = {p: p.read_bytes() for p in out.rglob("*") if p.is_file()}
+    capsys.readouterr()
+    assert main([*args, "--seed", "5"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "did not write" in err[0] and "notes.txt" in err[0] and "1 more" in err[0], err
+    assert {p: p.read_bytes() for p in out.rglob("*") if p.is_file()} == before  # nothing replaced or deleted
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["ds"]  # no temporary folder left
 
 
 def test_depth_map_is_z_depth_of_a_known_plane():
@@ -158,6 +181,7 @@ def test_scenes_fit_their_bounding_boxes():
         assert np.all(hi - lo <= 2.0 + 1e-6) and spec.spp >= 4 and spec.spp == 4 ** round(math.log(spec.spp, 4))
 
 
+@pytest.mark.slow
 def test_scenes_background_is_the_recorded_colour():
     # A camera above the scene looking up sees only the environment: the recorded sRGB background.
     for spec in (s for s in SCENES.values() if s.background is not None):  # not a room: no one colour
@@ -198,6 +222,7 @@ def test_unwritable_out_exits_2_naming_the_folder(tmp_path, capsys):
     assert str(out) in err and err.count("\n") == 1
 
 
+@pytest.mark.slow
 def test_failure_leaves_no_partial_dataset(tmp_path, monkeypatch):
     def boom(*args, **kwargs):
         raise RuntimeError("disk full")

@@ -1,0 +1,99 @@
+"""The fit and render stages as typed calls, shared by ``radiance fit``, ``render``, ``run``, ``demo`` and
+``compare`` (each command adds its own argument checks and output lines)."""
+
+from __future__ import annotations
+
+import json
+import shutil
+from pathlib import Path
+from typing import Callable
+
+from radiance.config import RunConfig
+from radiance.errors import InputError
+from radiance.files import check_writable
+
+
+def latest_epoch(run_dir: Path) -> int:
+    """Newest checkpoint epoch in RUN/ckpt (0 when none); radiance.train.fit.latest_epoch without drjit."""
+    names = [p.stem for p in (Path(run_dir) / "ckpt").glob("epoch_*.npz")]
+    return max((int(n[6:]) for n in names if n[6:].isdigit()), default=0)
+
+
+def check_fit_target(cfg: RunConfig, run_dir: Path, resume: bool) -> None:
+    """InputError, before anything is written, when ``run_dir`` cannot take this fit: not writable, or
+    (resume) already past cfg.fit.epochs."""
+    check_writable(run_dir, "--resume RUN" if resume else "--out")
+    done = latest_epoch(run_dir)
+    if resume and cfg.fit.epochs < done:
+        raise InputError(f"{run_dir} already has {done} epochs; --epochs must be at least that")
+
+
+def run_fit(cfg: RunConfig, run_dir: Path, resume: bool, progress: bool, announce: Callable[[str], None]):
+    """Load cfg.data, then fit it into ``run_dir`` (radiance.train.fit); returns the FitResult.
+
+    announce: called with each line that describes the fit before it starts (the scene frame, and for the
+    voxel grid where it samples).
+    """
+    from radiance import backend
+
+    backend.use_variant(cfg.device)
+    from radiance.data import load_dataset
+    from radiance.frame import describe
+    from radiance.train.fit import fit
+    from radiance.train.grid_model import outer_resolution, uses_ndc
+    from radiance.train.scene import scene_of
+
+    dataset = load_dataset(cfg.data, downscale=cfg.downscale, holdout_every=cfg.holdout_every,
+                           center=cfg.frame.center, radius=cfg.frame.radius, up=cfg.frame.up, masks=cfg.masks)
+    announce(f"scene frame: {describe(dataset.frame)}")
+    if cfg.model == "grid":
+        scene = scene_of(dataset)
+        where = ("normalized device coordinates (linear in disparity, to infinity)" if uses_ndc(cfg, scene) else
+                 "world box" + (" + background grid" if outer_resolution(cfg, scene) else ""))
+        announce(f"sampling: {where}")
+    return fit(dataset, cfg, Path(run_dir), resume=resume, progress=progress)
+
+
+def clear_run(run_dir: Path, data: str, command: str) -> None:
+    """Remove ``run_dir`` before a command fits it afresh: only when it is empty or a run of ``data`` (its
+    config.json says so); InputError, deleting nothing, for a folder holding anything else."""
+    run_dir = Path(run_dir)
+    if not run_dir.exists():
+        return
+    try:
+        ours = json.loads((run_dir / "config.json").read_text()).get("data") == str(Path(data).resolve())
+    except (OSError, ValueError, AttributeError):
+        ours = False
+    if not ours and (not run_dir.is_dir() or any(run_dir.iterdir())):
+        raise InputError(f"{run_dir} holds files `{command}` did not write (no run of {data}); move them away or "
+                         "choose another --out")
+    shutil.rmtree(run_dir)
+
+
+def fit_summary(result, run_dir: Path) -> str:
+    """The line that ends a fit: epochs and the last held-out PSNR."""
+    last = result.metrics[-1] if result.metrics else None
+    if last is None:
+        return f"no epochs fitted; run in {run_dir}"
+    return f"fitted {last.epoch} epochs: held-out PSNR {last.psnr:.2f} dB; run in {run_dir}"
+
+
+def check_render_target(run_dir: Path) -> None:
+    """InputError unless ``run_dir`` is a folder the renders can be written into."""
+    if not run_dir.is_dir():
+        what = "a file" if run_dir.exists() else "missing"
+        raise InputError(f"{run_dir} is {what}: give the run folder that `radiance fit` wrote")
+    check_writable(run_dir / "render", "run folder, or copy this one somewhere writable and render the copy")
+
+
+def run_render(run_dir: Path, device: str, epoch: int | None = None, orbit: bool = True,
+                 frames: int | None = None, path: str = "auto", progress: bool = True) -> tuple[Path, str]:
+    """Render ``run_dir`` (radiance.render.views.render_run); returns (RUN/render, its mean-metrics line)."""
+    from radiance import backend
+
+    backend.use_variant(device)
+    from radiance.render.views import render_run
+
+    out = render_run(run_dir, epoch=epoch, orbit=orbit, frames=frames, progress=progress, path=path)
+    table = (out / "test" / "metrics.md").read_text().strip().splitlines()
+    return out, table[-1] if len(table) > 2 else "no held-out views"
