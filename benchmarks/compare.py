@@ -52,11 +52,14 @@ def main() -> int:
 
     backend.use_variant("cpu")
     from radiance.compare import compare, parse_epochs
+    from radiance.config import RunConfig
 
-    flags = {"grid": ["--grid-res", "96", "--batch-rays", "4096", "--eval-every", str(args.grid_eval_every)],
-             "nerf": []}
-    compare(data, ["grid", "nerf"], out, parse_epochs(args.epochs), budget=args.budget, flags=flags,
-            progress=False)
+    configs = {m: RunConfig.default(m) for m in ("grid", "nerf")}
+    for cfg in configs.values():
+        cfg.fit.budget_minutes = args.budget
+    grid = configs["grid"]
+    grid.field.grid_res, grid.fit.batch_rays, grid.fit.eval_every = 96, 4096, args.grid_eval_every
+    compare(data, configs, out, parse_epochs(args.epochs), progress=False)
     summary = json.loads((out / "summary.json").read_text())
     grid, nerf = summary["runs"]["grid"], summary["runs"]["nerf"]
     print(f"\n{summary['comparison']}: {summary['reason']}")

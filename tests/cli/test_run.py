@@ -31,6 +31,8 @@ def mtimes(scene):
     return {f: (scene / f).stat().st_mtime_ns for f in files}
 
 
+@pytest.mark.slow
+@pytest.mark.colmap
 def test_run_skips_what_is_up_to_date_and_reruns_what_follows_a_change(tmp_path, capsys):
     photos, scene = tmp_path / "photos", tmp_path / "scene"
     names = small_beer(photos, range(0, 16, 2))
