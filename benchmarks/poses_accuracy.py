@@ -14,8 +14,8 @@ thin with the checker tinted by dead-leaves patches (now the scene's texture): n
 0.258%, but 54/60 register: the six lowest views (13-15 degrees of elevation) see the slab edge-on: FAIL.
 Why (2026-12-16): the mapper places all 60, but those six hold ~800 SIFT keypoints against ~2500 for the
 others and keep 0.03-0.16x the median observations at 3.5-13.5x the median reprojection error; with the
-unreliable-view rule (radiance.colmap._drop_unreliable) off, one is flipped by 178 deg and the others are
-0.3-4.4 deg / 0.3-8% off, so dropping them is right. Tinting the ball's fine texture with large patches
+unreliable-view rule (radiance.poses.colmap_stages.drop_unreliable) off, one is flipped by 178 deg and the
+others are 0.3-4.4 deg / 0.3-8% off, so dropping them is right. Tinting the ball's fine texture with large patches
 added no keypoints in those views (795 against 796) and registered 55/60.
 Then (2026-12-16, --scene thin --spp 16) the slab became a drum with a coarse dead-leaves band on its side,
 for the low views to see: 0.2 deep, 56/60 (0.087 deg / 0.160%); 0.3 deep (the scene now), 58/60 (0.097
@@ -30,8 +30,8 @@ matching for exhaustive sets (the default now): 60/60, worst 0.9 deg. The whole 
 table 60/60 0.121 deg / 0.279% (max 0.454 deg), glossy 60/60 0.122 deg / 0.277%, thin 60/60 0.104 deg /
 0.228% (max 0.890 deg), all PASS; room 59/60 with one view 55 deg off: FAIL, because its views all see
 the room, so 92% of consecutive (random) photos matched and the set was taken for a walk (sequential
-matching). With the neighbour test (radiance.colmap.sequence_evidence: in a walk the next photo is the
-best match; here it was for 10% of the photos) room goes exhaustive: 60/60, 0.034 deg / 0.077% (max
+matching). With the neighbour test (radiance.poses.matching.sequence_evidence: in a walk the next photo is
+the best match; here it was for 10% of the photos) room goes exhaustive: 60/60, 0.034 deg / 0.077% (max
 0.215 deg), PASS, but matching took 400 s (guided, 1770 pairs that all overlap) against 30 s before.
 """
 
@@ -46,7 +46,7 @@ from pathlib import Path
 
 import numpy as np
 
-from radiance import colmap, colmap_model
+from radiance.poses import PosesOptions, align_and_score, read_sparse_model, run_poses
 from radiance.camera import from_transforms_frame
 
 MAX_ROT_DEG, MAX_CENTRE_FRAC = 0.5, 0.01
@@ -70,7 +70,7 @@ def synth_images(folder: Path) -> list[Path]:
 
 
 def check(scene: str, views: int, res: int, rig: str, work: Path, seed: int = 0, spp: int | None = None,
-          opts: colmap.PosesOptions = colmap.PosesOptions()) -> dict:
+          opts: PosesOptions = PosesOptions()) -> dict:
     """Render, pose and score one synth dataset; returns the numbers (degrees, fractions)."""
     from radiance import synth
 
@@ -80,10 +80,10 @@ def check(scene: str, views: int, res: int, rig: str, work: Path, seed: int = 0,
     photos.mkdir()
     for p in synth_images(data):
         shutil.copyfile(p, photos / p.name)
-    r = colmap.run_poses(photos, work / "scene", opts)
-    names, cams, _ = colmap_model.read_sparse_model(work / "scene" / "sparse" / "0")
+    r = run_poses(photos, work / "scene", opts)
+    names, cams, _ = read_sparse_model(work / "scene" / "sparse" / "0")
     est = dict(zip(names, cams))
-    rot, centre, dist = colmap_model.align_and_score(est, truth_cameras(data))
+    rot, centre, dist = align_and_score(est, truth_cameras(data))
     return {"views": len(list(photos.iterdir())), "registered": len(r.names),
             "median_rot_deg": float(np.median(rot)), "max_rot_deg": float(rot.max()),
             "median_centre_frac": float(np.median(centre) / dist), "max_centre_frac": float(centre.max() / dist),

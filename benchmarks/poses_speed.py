@@ -19,7 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
-from radiance import colmap, colmap_model
+from radiance.poses import PosesOptions, align_and_score, read_sparse_model, run_poses
 
 DEFAULT_CONFIGS = ["1600:8192:sequential", "1024:8192:sequential", "800:8192:sequential",
                    "640:8192:sequential", "800:4096:sequential", "1600:8192:exhaustive"]
@@ -33,20 +33,20 @@ def main(argv=None) -> int:
     rows, reference = [], None
     for cfg in args.configs:
         size, feats, matcher = cfg.split(":")
-        opts = colmap.PosesOptions(matcher=matcher, max_size=int(size), max_features=int(feats), force=True)
+        opts = PosesOptions(matcher=matcher, max_size=int(size), max_features=int(feats), force=True)
         with tempfile.TemporaryDirectory() as tmp:
             t = time.perf_counter()
             try:
-                r = colmap.run_poses(args.photos, Path(tmp) / "scene", opts)
+                r = run_poses(args.photos, Path(tmp) / "scene", opts)
             except Exception as exc:  # a config that fails to register enough photos is a result too
                 rows.append((cfg, f"failed: {exc}"))
                 print(f"{cfg}: failed: {exc}", file=sys.stderr)
                 continue
             total = time.perf_counter() - t
-            names, cams, _ = colmap_model.read_sparse_model(Path(tmp) / "scene" / "sparse" / "0")
+            names, cams, _ = read_sparse_model(Path(tmp) / "scene" / "sparse" / "0")
         poses = dict(zip(names, cams))
         reference = poses if reference is None else reference
-        rot, centre, spread = colmap_model.align_and_score(poses, reference)
+        rot, centre, spread = align_and_score(poses, reference)
         st = dict(r.stage_seconds)
         line = (f"{cfg:24s} registered {len(r.names):3d}/{r.found}  max turn {r.jumps_deg.max():6.1f} deg  "
                 f"folds {len(r.folds())}  vs first: {np.median(rot):.2f} deg {100 * np.median(centre) / spread:.2f}%  "

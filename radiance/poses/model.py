@@ -1,4 +1,4 @@
-"""Reading a finished COLMAP model, and the pure pose math on it.
+"""Reading a finished COLMAP model, and the pose math ``radiance poses`` does on it.
 
 ``read_sparse_model`` / ``load_sparse_model`` are pure Python + numpy: they parse COLMAP's binary
 ``cameras.bin`` / ``images.bin`` / ``points3D.bin`` themselves, so loaders never import pycolmap. COLMAP
@@ -43,34 +43,74 @@ class SparseModel:
     point_ids_per_image: list[np.ndarray]
 
 
+REWRITE = "re-run `radiance poses --force` to rewrite it"
+# least bytes one record takes in each file: what a declared count is checked against before allocating
+CAMERA_BYTES = 4 + 4 + 8 + 8 + 8 * min(NUM_PARAMS.values())
+IMAGE_BYTES = 4 + 7 * 8 + 4 + 1 + 8  # id, qvec, tvec, camera id, empty name, point count
+POINT2D_BYTES = 8 + 8 + 8
+POINT3D_BYTES = 8 + 3 * 8 + 3 + 8 + 8  # id, xyz, rgb, error, track length
+TRACK_BYTES = 4 + 4
+
+
 class _Reader:
-    """Little-endian cursor over a COLMAP .bin file's bytes."""
+    """Little-endian cursor over a COLMAP .bin file's bytes; every read is checked against the file's
+    size, so a damaged or crafted file gives a one-line InputError, never a huge allocation."""
 
     def __init__(self, path: Path):
-        self.path, self.data, self.pos = path, path.read_bytes(), 0
+        try:
+            self.path, self.data, self.pos = path, path.read_bytes(), 0
+        except OSError as exc:
+            raise InputError(f"cannot read {path} ({exc.strerror or exc})") from None
+
+    def damaged(self, what: str) -> InputError:
+        return InputError(f"{self.path} is damaged ({what}); {REWRITE}")
+
+    def truncated(self) -> InputError:
+        return InputError(f"{self.path} is truncated (at byte {self.pos} of {len(self.data)}); {REWRITE}")
 
     def take(self, fmt: str):
         size = struct.calcsize("<" + fmt)
         if self.pos + size > len(self.data):
-            raise InputError(f"{self.path} is truncated; re-run `radiance poses --force` to rewrite it")
+            raise self.truncated()
         out = struct.unpack_from("<" + fmt, self.data, self.pos)
         self.pos += size
         return out
+
+    def count(self, record_bytes: int, what: str) -> int:
+        """A uint64 count of records of at least ``record_bytes`` bytes each, refused when the rest of
+        the file cannot hold that many."""
+        (n,) = self.take("Q")
+        room = (len(self.data) - self.pos) // record_bytes
+        if n > room:
+            raise self.damaged(f"it declares {n} {what} at byte {self.pos - 8}; the rest of the file holds at "
+                               f"most {room}")
+        return n
 
     def array(self, dtype, count: int) -> np.ndarray:
         dt = np.dtype(dtype)
         end = self.pos + dt.itemsize * count
         if end > len(self.data):
-            raise InputError(f"{self.path} is truncated; re-run `radiance poses --force` to rewrite it")
+            raise self.truncated()
         out = np.frombuffer(self.data, dtype=dt, count=count, offset=self.pos)
         self.pos = end
         return out
 
+    def skip(self, n_bytes: int) -> None:
+        if self.pos + n_bytes > len(self.data):
+            raise self.truncated()
+        self.pos += n_bytes
+
     def cstring(self) -> str:
+        """A NUL-terminated UTF-8 string (an image name)."""
         end = self.data.find(b"\0", self.pos)
         if end < 0:
-            raise InputError(f"{self.path} is truncated; re-run `radiance poses --force` to rewrite it")
-        out = self.data[self.pos:end].decode("utf-8")
+            raise self.truncated()
+        raw = self.data[self.pos:end]
+        try:
+            out = raw.decode("utf-8")
+        except UnicodeDecodeError:
+            raise self.damaged(f"the image name at byte {self.pos}, {raw[:40]!r}, is not UTF-8; if the photo "
+                               f"is really named so, rename it") from None
         self.pos = end + 1
         return out
 
@@ -78,42 +118,47 @@ class _Reader:
 def _read_cameras_bin(path: Path) -> dict[int, tuple[int, int, int, np.ndarray]]:
     """camera_id -> (model_id, width, height, params) from cameras.bin."""
     r = _Reader(path)
-    (n,) = r.take("Q")
     out = {}
-    for _ in range(n):
+    for _ in range(r.count(CAMERA_BYTES, "cameras")):
         cam_id, model_id, w, h = r.take("iiQQ")
         if model_id not in NUM_PARAMS:
-            raise InputError(f"{path}: unknown COLMAP camera model id {model_id}")
-        out[cam_id] = (model_id, w, h, r.array("<f8", NUM_PARAMS[model_id]).copy())
+            raise InputError(f"{path}: unknown COLMAP camera model id {model_id}; {REWRITE}")
+        params = r.array("<f8", NUM_PARAMS[model_id]).copy()
+        if not (1 <= w < 1 << 31 and 1 <= h < 1 << 31) or not np.isfinite(params).all():
+            raise r.damaged(f"camera {cam_id} is {w}x{h} pixels with parameters {params.tolist()}")
+        out[cam_id] = (model_id, w, h, params)
     return out
 
 
 def _read_images_bin(path: Path) -> list[tuple[str, int, np.ndarray, np.ndarray, np.ndarray]]:
     """(name, camera_id, qvec wxyz (4,), tvec (3,), observed point3D ids (K,) int64) per image."""
     r = _Reader(path)
-    (n,) = r.take("Q")
     out = []
     rec = np.dtype([("x", "<f8"), ("y", "<f8"), ("id", "<i8")])
-    for _ in range(n):
+    for _ in range(r.count(IMAGE_BYTES, "images")):
         _, qw, qx, qy, qz, tx, ty, tz, cam_id = r.take("i7di")
         name = r.cstring()
-        (n2d,) = r.take("Q")
-        ids = r.array(rec, n2d)["id"]
-        out.append((name, cam_id, np.array([qw, qx, qy, qz]), np.array([tx, ty, tz]), ids[ids >= 0].copy()))
+        q, t = np.array([qw, qx, qy, qz]), np.array([tx, ty, tz])
+        if not (np.isfinite(t).all() and np.isfinite(q).all() and 1e-6 < np.abs(q).max() < 1e6):
+            raise r.damaged(f"image {name} has no valid pose (rotation {q.tolist()}, translation {t.tolist()})")
+        ids = r.array(rec, r.count(POINT2D_BYTES, f"points of image {name}"))["id"]
+        out.append((name, cam_id, q, t, ids[ids >= 0].copy()))
     return out
 
 
 def _read_points_bin(path: Path) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(point ids (P,) int64, xyz (P, 3) float64, errors (P,) float64) from points3D.bin."""
+    """(point ids (P,) uint64, xyz (P, 3) float64, errors (P,) float64) from points3D.bin."""
     r = _Reader(path)
-    (n,) = r.take("Q")
-    ids, xyz, err = np.empty(n, np.int64), np.empty((n, 3)), np.empty(n)
+    n = r.count(POINT3D_BYTES, "3D points")
+    ids, xyz, err = np.empty(n, np.uint64), np.empty((n, 3)), np.empty(n)
     for i in range(n):
         pid, x, y, z, _, _, _, e, track_len = r.take("Q3d3BdQ")
         ids[i], xyz[i], err[i] = pid, (x, y, z), e
-        r.pos += 8 * track_len  # (image_id int32, point2D_idx int32) per observation
-    if r.pos > len(r.data):
-        raise InputError(f"{path} is truncated; re-run `radiance poses --force` to rewrite it")
+        if track_len > (len(r.data) - r.pos) // TRACK_BYTES:
+            raise r.damaged(f"3D point {pid} declares a track of {track_len} observations")
+        r.skip(TRACK_BYTES * track_len)  # (image_id int32, point2D_idx int32) per observation
+    if not np.isfinite(xyz).all():
+        raise r.damaged("a 3D point is not finite")
     return ids, xyz, err
 
 
@@ -147,9 +192,11 @@ def load_sparse_model(sparse_dir) -> SparseModel:
     pids, xyz, err = _read_points_bin(d / "points3D.bin")
     row_of = {int(p): i for i, p in enumerate(pids)}
     names, cameras, per_image = [], [], []
-    for name, cam_id, q, t, ids in images:
+    for k, (name, cam_id, q, t, ids) in enumerate(images):
         if cam_id not in cams:
-            raise InputError(f"{d / 'images.bin'}: image {name} refers to missing camera {cam_id}")
+            raise InputError(f"{d / 'images.bin'}: image {name} refers to missing camera {cam_id}; {REWRITE}")
+        if k and images[k - 1][0] == name:
+            raise InputError(f"{d / 'images.bin'} names image {name} twice; {REWRITE}")
         model_id, w, h, p = cams[cam_id]
         if model_id == SIMPLE_PINHOLE:
             fx = fy = p[0]
@@ -159,6 +206,8 @@ def load_sparse_model(sparse_dir) -> SparseModel:
         else:
             raise InputError(f"{d / 'cameras.bin'} has a {MODEL_NAMES[model_id]} camera (lens distortion); "
                              f"undistort it first: `radiance poses PHOTOS --out SCENE` writes PINHOLE cameras")
+        if not (fx > 0 and fy > 0):
+            raise InputError(f"{d / 'cameras.bin'}: camera {cam_id} has focal length {fx}, {fy}; {REWRITE}")
         names.append(name)
         cameras.append(from_colmap(quat_to_rotation(q), t, fx, fy, cx, cy, w, h))
         per_image.append(np.unique(np.array([row_of[int(i)] for i in ids if int(i) in row_of], dtype=np.int64)))
@@ -210,55 +259,3 @@ def consecutive_rotation_jumps(cameras: list[Camera]) -> np.ndarray:
     """(N-1,) float64 degrees between each camera's orientation and the next one's (list order)."""
     return np.array([rotation_angle_deg(a.world_from_cam[:3, :3], b.world_from_cam[:3, :3])
                      for a, b in zip(cameras[:-1], cameras[1:])])
-
-
-def umeyama(src: np.ndarray, dst: np.ndarray) -> tuple[float, np.ndarray, np.ndarray]:
-    """Similarity (s, R (3, 3), t (3,)) minimising sum |dst - (s R src + t)|^2 (Umeyama 1991).
-
-    src, dst: (N, 3) float64 corresponding points, N >= 3 and not collinear.
-    """
-    src, dst = np.asarray(src, dtype=np.float64), np.asarray(dst, dtype=np.float64)
-    mu_s, mu_d = src.mean(0), dst.mean(0)
-    xs, xd = src - mu_s, dst - mu_d
-    cov = xd.T @ xs / len(src)
-    u, d, vt = np.linalg.svd(cov)
-    sign = np.eye(3)
-    if np.linalg.det(u) * np.linalg.det(vt) < 0:  # keep a proper rotation, not a reflection
-        sign[2, 2] = -1.0
-    r = u @ sign @ vt
-    var_s = (xs ** 2).sum() / len(src)
-    s = float(np.trace(np.diag(d) @ sign) / var_s)
-    return s, r, mu_d - s * r @ mu_s
-
-
-def pose_errors(estimated: list[Camera], truth: list[Camera]) -> tuple[np.ndarray, np.ndarray, float]:
-    """Per-camera rotation error (deg) and centre error (world units of ``truth``) after aligning
-    ``estimated`` to ``truth`` with a similarity (Umeyama on the camera centres).
-
-    The alignment is refitted twice on the cameras whose centre error is within 3x the median (at least
-    1e-9 of the scale), so one misplaced camera cannot tilt the frame the others are scored in; every
-    camera's errors are still returned. Also returns the scale to quote centre errors against: the mean
-    distance of the true cameras from their centroid.
-    """
-    c_est = np.stack([c.center for c in estimated])
-    c_true = np.stack([c.center for c in truth])
-    scale = float(np.linalg.norm(c_true - c_true.mean(0), axis=1).mean())
-    keep = np.ones(len(c_est), dtype=bool)
-    for _ in range(3):
-        s, r, t = umeyama(c_est[keep], c_true[keep])
-        centre_err = np.linalg.norm((s * c_est @ r.T + t) - c_true, axis=1)
-        new_keep = centre_err <= max(3.0 * np.median(centre_err), 1e-9 * scale)
-        if new_keep.sum() < 3 or np.array_equal(new_keep, keep):
-            break
-        keep = new_keep
-    rot_err = np.array([rotation_angle_deg(r @ e.world_from_cam[:3, :3], g.world_from_cam[:3, :3])
-                        for e, g in zip(estimated, truth)])
-    return rot_err, centre_err, scale
-
-
-def align_and_score(estimated: dict[str, Camera], truth: dict[str, Camera]) -> tuple[np.ndarray, np.ndarray, float]:
-    """``pose_errors`` over the photos both dicts name (name -> Camera); InputError under 3 in common."""
-    common = sorted(set(estimated) & set(truth))
-    if len(common) < 3:
-        raise InputError(f"only {len(common)} posed photos match ground-truth names; need 3 to align")
-    return pose_errors([estimated[n] for n in common], [truth[n] for n in common])

@@ -3,6 +3,7 @@ copied upright into the working folder COLMAP reads. Inputs are never modified."
 
 from __future__ import annotations
 
+import re
 import shutil
 from dataclasses import dataclass
 from pathlib import Path
@@ -11,8 +12,11 @@ import PIL.Image
 import PIL.ImageOps
 
 from radiance.errors import InputError
+from radiance.files import atomic_path
+from radiance.poses.progress import StageBar
 
 IMAGE_EXTS = {".jpg", ".jpeg", ".png"}  # what Pillow and COLMAP both read; other files are ignored
+FORMATS = ("JPEG", "MPO", "PNG")  # what the file holds, whatever its name says (MPO: a phone's JPEG)
 MIN_PHOTOS = 5  # below this SfM has nothing to triangulate from; refused before any work
 
 
@@ -44,28 +48,45 @@ def list_photo_files(photos_dir) -> tuple[list[Path], list[str]]:
     return images, ignored
 
 
-def check_writable(scene) -> None:
-    """InputError unless ``scene`` (created if missing) is a folder this process can write into."""
-    s = Path(scene)
-    try:
-        s.mkdir(parents=True, exist_ok=True)
-        probe = s / ".radiance_write_test"
-        probe.write_bytes(b"")
-        probe.unlink()
-    except OSError as exc:
-        raise InputError(f"cannot write to the output folder {s} ({exc.strerror}); "
-                         f"pick another --out or fix its permissions") from None
-
-
 def open_photo(path: Path) -> Photo:
-    """Decode ``path`` fully (catching truncated files) and read its EXIF orientation; OSError if bad."""
+    """Decode ``path`` fully (catching truncated files) and read its EXIF orientation.
+
+    Raises OSError (or SyntaxError / ValueError, Pillow's words for some broken files) if it is no
+    readable JPEG or PNG, and PIL.Image.DecompressionBombError if it declares more pixels than Pillow
+    decodes."""
     with PIL.Image.open(path) as im:
+        if im.format not in FORMATS:
+            raise OSError(f"a {im.format} file, not JPEG or PNG")
         orientation = int(im.getexif().get(0x0112, 1) or 1)
         im.load()
         w, h = im.size
     if orientation in (5, 6, 7, 8):  # 90-degree turns swap width and height
         w, h = h, w
     return Photo(path.name, path, (w, h), orientation)
+
+
+def read_photos(files: list[Path]) -> tuple[list[Photo], list[tuple[str, str]]]:
+    """Open every file (progress bar ``reading``): (photos, (name, why) of each unreadable file skipped).
+
+    A file that declares more pixels than Pillow decodes (a damaged file or a decompression bomb) is
+    refused with an InputError naming it: decoding it would exhaust memory, and skipping it would hide
+    a broken capture."""
+    photos, skipped = [], []
+    with StageBar(len(files), "reading") as bar:
+        for i, f in enumerate(files):
+            try:
+                photos.append(open_photo(f))
+            except PIL.Image.DecompressionBombError as exc:
+                declared, limit = (re.findall(r"(\d+) pixels", str(exc)) + ["?", "?"])[:2]
+                raise InputError(f"{f} declares {declared} pixels, over Pillow's limit of {limit} (a damaged "
+                                 f"file or a decompression bomb); remove it or replace it with a smaller copy") from None
+            except PIL.UnidentifiedImageError:
+                skipped.append((f.name, "an empty file" if f.stat().st_size == 0 else "not an image"))
+            except (OSError, SyntaxError, ValueError) as exc:  # PIL: truncated/corrupt files
+                skipped.append((f.name, str(exc).split("\n")[0] or type(exc).__name__))
+            bar.n = i + 1
+            bar.refresh()
+    return photos, skipped
 
 
 def check_sizes(photos: list[Photo]) -> None:
@@ -83,16 +104,35 @@ def check_sizes(photos: list[Photo]) -> None:
 
 
 def stage_working_copy(photo: Photo, dst: Path) -> None:
-    """Put ``photo`` at ``dst`` as COLMAP should see it: the same bytes when no EXIF rotation applies,
-    else the pixels turned upright (Pillow's exif_transpose) and re-encoded. The input is never touched."""
+    """Put ``photo`` at ``dst`` as COLMAP should see it: the same bytes (a hard link, else a copy) when no
+    EXIF rotation applies, else the pixels turned upright (Pillow's exif_transpose) and re-encoded.
+
+    ``dst`` may be a hard link to an input, left by an earlier run: it is unlinked, or replaced by a
+    rename, and never written through, so the input is never touched."""
+    dst.unlink(missing_ok=True)
     if photo.orientation == 1:
-        if dst.exists():
-            dst.unlink()
         try:
-            dst.hardlink_to(photo.path)  # read-only use; COLMAP never writes its inputs
+            dst.hardlink_to(photo.path)  # read only from here on: COLMAP never writes its inputs
+            return
         except OSError:
-            shutil.copyfile(photo.path, dst)
+            pass  # another filesystem, or no links allowed there: a copy
+        with atomic_path(dst) as tmp:
+            shutil.copyfile(photo.path, tmp)
         return
     with PIL.Image.open(photo.path) as im:
         up = PIL.ImageOps.exif_transpose(im).convert("RGB")
-    up.save(dst, quality=95) if dst.suffix.lower() in (".jpg", ".jpeg") else up.save(dst)
+    jpeg = dst.suffix.lower() in (".jpg", ".jpeg")
+    with atomic_path(dst) as tmp:  # the temporary name has no image suffix: say the format
+        up.save(tmp, format="JPEG", quality=95) if jpeg else up.save(tmp, format="PNG")
+
+
+def stage_inputs(photos: list[Photo], folder: Path) -> None:
+    """Fill ``folder`` (SCENE/colmap/input, radiance's own) with the working copy of every photo, and
+    nothing else: copies of photos no longer in the set are removed."""
+    folder.mkdir(parents=True, exist_ok=True)
+    names = {p.name for p in photos}
+    for old in folder.iterdir():
+        if old.name not in names and not old.is_dir():
+            old.unlink()
+    for p in photos:
+        stage_working_copy(p, folder / p.name)

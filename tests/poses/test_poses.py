@@ -13,14 +13,14 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from radiance.poses import sfm as colmap
-
-from radiance.poses import model as colmap_model
 from radiance.errors import InputError
+from radiance.poses import PosesOptions, format_summary, run_poses
+from radiance.poses import model as colmap_model
 
 from builders import BEER, noise_photo, small_beer
 
-pytestmark = pytest.mark.skipif(not BEER.is_dir(), reason="beer photos not available")
+pytestmark = [pytest.mark.skipif(not BEER.is_dir(), reason="beer photos not available"), pytest.mark.slow,
+              pytest.mark.colmap]
 
 
 def digest(folder: Path) -> dict:
@@ -34,7 +34,7 @@ def run_cli(*args):
 @pytest.fixture(scope="module")
 def poses_run(tmp_path_factory):
     """8 good photos (one stored sideways with an EXIF rotation), a truncated JPEG and a .txt, run through
-    the CLI in a child process that then writes a PNG (TRAPS: pycolmap + Pillow)."""
+    the CLI in a child process that then writes a PNG (pycolmap imported before Pillow breaks PNG writing)."""
     root = tmp_path_factory.mktemp("poses")
     photos = root / "photos"
     names = small_beer(photos, range(0, 16, 2))
@@ -94,20 +94,20 @@ def test_process_that_ran_poses_can_write_png(poses_run):
 
 def test_rerun_reuses_stages_and_force_restarts(poses_run):
     root, photos, scene, names, *_ = poses_run
-    opts = colmap.PosesOptions(matcher="sequential")
-    again = colmap.run_poses(photos, scene, opts)
+    opts = PosesOptions(matcher="sequential")
+    again = run_poses(photos, scene, opts)
     assert [s for s, _ in again.stage_seconds] == ["read"]  # nothing changed: every stage reused
     assert again.names == tuple(names) and again.skipped[0][0] == "broken.jpg"
     assert again.ignored == ("notes.txt",)
     from dataclasses import replace
 
-    forced = colmap.run_poses(photos, scene, replace(opts, force=True))
+    forced = run_poses(photos, scene, replace(opts, force=True))
     assert [s for s, _ in forced.stage_seconds] == ["read", "features", "match", "map", "undistort", "write"]
     assert len(forced.names) == 8
     exhaustive = replace(opts, matcher="exhaustive")  # guided by default
-    assert [s for s, _ in colmap.run_poses(photos, scene, exhaustive).stage_seconds][1] == "match"
+    assert [s for s, _ in run_poses(photos, scene, exhaustive).stage_seconds][1] == "match"
     guided = verified_inliers(scene)
-    unguided = colmap.run_poses(photos, scene, replace(exhaustive, guided=False))
+    unguided = run_poses(photos, scene, replace(exhaustive, guided=False))
     assert [s for s, _ in unguided.stage_seconds] == ["read", "match", "map", "undistort", "write"]
     plain = verified_inliers(scene)  # every pair matched again, unguided: fewer matches kept
     both = set(plain) & set(guided)  # (RANSAC may decide a borderline pair either way)
@@ -149,10 +149,10 @@ def test_unplaceable_photos_are_named_and_left_out(tmp_path):
     names = small_beer(photos, range(0, 16, 2))
     noise_photo(photos / "zz_noise_a.jpg", 1)
     noise_photo(photos / "zz_noise_b.jpg", 2)
-    r = colmap.run_poses(photos, tmp_path / "scene", colmap.PosesOptions(matcher="sequential"))
+    r = run_poses(photos, tmp_path / "scene", PosesOptions(matcher="sequential"))
     assert r.names == tuple(names)
     assert set(r.unregistered) == {"zz_noise_a.jpg", "zz_noise_b.jpg"}
-    assert "zz_noise_a.jpg" in colmap.format_summary(r)
+    assert "zz_noise_a.jpg" in format_summary(r)
     assert sorted(p.name for p in (tmp_path / "scene" / "images").iterdir()) == names
     assert np.load(tmp_path / "scene" / "poses_bounds.npy", allow_pickle=False).shape == (8, 17)
 
@@ -163,7 +163,7 @@ def test_too_few_registered_stops_and_names_failures(tmp_path):
     for k in range(5):
         noise_photo(photos / f"noise_{k}.jpg", 10 + k)
     with pytest.raises(InputError, match=r"only \d of 10 photos.*noise_0.jpg.*blur"):
-        colmap.run_poses(photos, tmp_path / "scene", colmap.PosesOptions(matcher="sequential"))
+        run_poses(photos, tmp_path / "scene", PosesOptions(matcher="sequential"))
 
 
 def test_separate_models_keep_the_largest_and_name_the_rest(tmp_path):
@@ -184,7 +184,7 @@ def test_separate_models_keep_the_largest_and_name_the_rest(tmp_path):
         with Image.open(p) as im:
             im.convert("RGB").crop((105, 0, 375, 480)).save(photos / f"b_{p.stem}.jpg", quality=92)
         other.append(f"b_{p.stem}.jpg")
-    r = colmap.run_poses(photos, tmp_path / "scene", colmap.PosesOptions(matcher="sequential"))
+    r = run_poses(photos, tmp_path / "scene", PosesOptions(matcher="sequential"))
     assert set(r.names) <= set(main) and len(r.names) >= 26
     # COLMAP may also split the walk (CI once got a second walk model sharing frames with the first): every
     # separate model names only photos the kept one lacks, and the other scene forms one model of its own
@@ -194,7 +194,7 @@ def test_separate_models_keep_the_largest_and_name_the_rest(tmp_path):
     k = with_other[0]
     assert set(r.other_models[k]) <= set(other) and len(r.other_models[k]) >= 3
     assert set(r.unregistered) == set(main + other) - set(r.names)
-    summary = colmap.format_summary(r)
+    summary = format_summary(r)
     assert f"separate model {k + 1}" in summary and r.other_models[k][0] in summary
     assert sorted(p.name for p in (tmp_path / "scene" / "images").iterdir()) == list(r.names)
 
@@ -223,7 +223,7 @@ def test_per_image_camera_gives_each_photo_its_own_intrinsics(tmp_path):
     sparse = scene / "sparse" / "0"
     assert len(colmap_model._read_cameras_bin(sparse / "cameras.bin")) == len(names)
     assert len({cam for _, cam, *_ in colmap_model._read_images_bin(sparse / "images.bin")}) == len(names)
-    from radiance.data.dataset import load_dataset
+    from radiance.data import load_dataset
 
     ds = load_dataset(scene)
     focals = np.array([c.fx for c in ds.cameras])

@@ -8,8 +8,9 @@ import pytest
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "benchmarks"))
 
-pytestmark = pytest.mark.skipif(importlib.util.find_spec("radiance.synth") is None,
-                                reason="radiance.synth (issue 2) is not in this checkout yet")
+pytestmark = [pytest.mark.skipif(importlib.util.find_spec("radiance.synth") is None,
+                                 reason="radiance.synth (issue 2) is not in this checkout yet"),
+              pytest.mark.slow, pytest.mark.colmap]
 
 
 def test_rendered_views_register_with_small_pose_errors(tmp_path):

@@ -1,8 +1,8 @@
-"""Pure parts: radiance.colmap_model (binary model reader, LLFF bounds, rotation jumps, Umeyama) and
-radiance.colmap (photo checks, summary).
+"""Pure parts: radiance.poses.model (binary model reader, LLFF bounds, rotation jumps), alignment
+(Umeyama), photos (photo checks), matching and summary.
 
 The COLMAP model is written here in COLMAP's documented text format and converted to binary by pycolmap
-in a child process (pycolmap never enters the test process: see TRAPS.md on Pillow + pycolmap).
+in a child process (pycolmap never enters the test process: imported before Pillow, it breaks PNG writing).
 """
 
 import math
@@ -13,13 +13,11 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from radiance.poses import sfm as colmap
-
-from radiance.poses import model as colmap_model
-
-from radiance.poses import photos
 from radiance.camera import look_at
 from radiance.errors import InputError
+from radiance.files import check_writable
+from radiance.poses import PosesResult, alignment, format_summary, matching, photos
+from radiance.poses import model as colmap_model
 
 
 def rotation_to_quat_wxyz(r):
@@ -144,10 +142,10 @@ def test_umeyama_recovers_similarity_and_pose_errors_vanish():
         m[:3, :3] = r @ c.world_from_cam[:3, :3]
         m[:3, 3] = s * r @ c.center + t
         est.append(Camera(m, 50, 50, 32, 32, 64, 64))
-    s2, r2, t2 = colmap_model.umeyama(np.stack([c.center for c in est]), np.stack([c.center for c in truth]))
+    s2, r2, t2 = alignment.umeyama(np.stack([c.center for c in est]), np.stack([c.center for c in truth]))
     assert s2 == pytest.approx(1 / s)
     np.testing.assert_allclose(r2, r.T, atol=1e-9)
-    rot, centre, dist = colmap_model.pose_errors(est, truth)
+    rot, centre, dist = alignment.pose_errors(est, truth)
     assert rot.max() < 1e-6 and centre.max() < 1e-9
     assert dist == pytest.approx(3.0 * math.cos(math.radians(30.0)))  # circle radius at 30 deg elevation
     # a 1-degree twist of one camera shows up as exactly that rotation error
@@ -155,7 +153,7 @@ def test_umeyama_recovers_similarity_and_pose_errors_vanish():
     tw = math.radians(1.0)
     m[:3, :3] = m[:3, :3] @ np.array([[1, 0, 0], [0, math.cos(tw), -math.sin(tw)], [0, math.sin(tw), math.cos(tw)]])
     est[3] = Camera(m, 50, 50, 32, 32, 64, 64)
-    rot, _, _ = colmap_model.pose_errors(est, truth)
+    rot, _, _ = alignment.pose_errors(est, truth)
     assert rot[3] == pytest.approx(1.0, abs=1e-6)
 
 
@@ -189,10 +187,11 @@ def test_list_photo_files_checks_before_work(tmp_path):
 
 
 def test_check_writable(tmp_path):
-    photos.check_writable(tmp_path / "new" / "scene")
+    check_writable(tmp_path / "new" / "scene")
+    assert not (tmp_path / "new").exists()  # the check creates nothing; the stage makes the folder later
     (tmp_path / "file").write_text("x")
     with pytest.raises(InputError, match="cannot write"):
-        photos.check_writable(tmp_path / "file" / "scene")
+        check_writable(tmp_path / "file" / "scene")
 
 
 def test_open_photo_truncated_exif_and_sizes(tmp_path):
@@ -231,7 +230,7 @@ def test_pose_errors_alignment_ignores_one_misplaced_camera():
     truth = [Camera(p, 50, 50, 32, 32, 64, 64) for p in orbit_poses([0, 0, 0], 3.0, 30.0, 12)]
     est = list(truth)
     est[4] = Camera(look_at([0.5, -2.0, 3.5], [0, 0, 0]), 50, 50, 32, 32, 64, 64)  # badly misplaced
-    rot, centre, _ = colmap_model.pose_errors(est, truth)
+    rot, centre, _ = alignment.pose_errors(est, truth)
     good = np.arange(12) != 4
     assert rot[good].max() < 1e-6 and centre[good].max() < 1e-9
     assert rot[4] > 10 and centre[4] > 1
@@ -241,34 +240,34 @@ def _result(jumps, fraction, matcher="sequential", neighbour=1.0):
     from pathlib import Path
 
     names = tuple(f"{k:04d}.jpg" for k in range(len(jumps) + 1))
-    return colmap.PosesResult(Path("scene"), len(names), (), (), names, (), (), matcher, 100, 0.5,
-                              np.ones((len(names), 2)), np.asarray(jumps, dtype=float), (("map", 1.0),),
-                              sequence_fraction=fraction, neighbour_fraction=neighbour)
+    return PosesResult(Path("scene"), len(names), (), (), names, (), (), matcher, 100, 0.5,
+                       np.ones((len(names), 2)), np.asarray(jumps, dtype=float), (("map", 1.0),),
+                       sequence_fraction=fraction, neighbour_fraction=neighbour)
 
 
 def test_summary_warns_of_folds_only_in_sequences():
     folded = _result([9.0, 175.0, 8.0] + [9.0] * 20, fraction=1.0, matcher="exhaustive")
     assert folded.folds() == [("0001.jpg", "0002.jpg", 175.0)]
-    text = colmap.format_summary(folded)
+    text = format_summary(folded)
     assert "warning: 0001.jpg -> 0002.jpg turns 175 deg" in text and "--matcher sequential" in text
     unordered = _result([9.0, 175.0, 8.0] + [9.0] * 20, fraction=0.3, matcher="exhaustive")
-    assert "turns" not in colmap.format_summary(unordered)
+    assert "turns" not in format_summary(unordered)
     all_overlapping = _result([9.0, 175.0, 8.0] + [9.0] * 20, fraction=1.0, matcher="exhaustive", neighbour=0.1)
-    assert "turns" not in colmap.format_summary(all_overlapping)
-    assert "warning" not in colmap.format_summary(_result([9.0] * 23, fraction=1.0))
+    assert "turns" not in format_summary(all_overlapping)
+    assert "warning" not in format_summary(_result([9.0] * 23, fraction=1.0))
 
 
 def test_sequence_evidence_tells_a_walk_from_photos_that_all_overlap():
     n, rng = 40, np.random.default_rng(0)
     # a walk: inliers fall with the distance between frames
     walk = {(i, j): int(300 / (j - i)) for i in range(n) for j in range(i + 1, min(n, i + 11))}
-    consecutive, neighbour = colmap.sequence_evidence(n, walk, 15, 10)
-    assert consecutive == 1.0 and neighbour == 1.0 and colmap.is_sequence(consecutive, neighbour)
+    consecutive, neighbour = matching.sequence_evidence(n, walk, 15, 10)
+    assert consecutive == 1.0 and neighbour == 1.0 and matching.is_sequence(consecutive, neighbour)
     # unordered views that all overlap (inside a room): every pair verified, inliers unrelated to names
     room = {(i, j): int(rng.integers(50, 300)) for i in range(n) for j in range(i + 1, n)}
-    consecutive, neighbour = colmap.sequence_evidence(n, room, 15, 10)
-    assert consecutive == 1.0 and neighbour < 0.3 and not colmap.is_sequence(consecutive, neighbour)
+    consecutive, neighbour = matching.sequence_evidence(n, room, 15, 10)
+    assert consecutive == 1.0 and neighbour < 0.3 and not matching.is_sequence(consecutive, neighbour)
     # an unordered set of an object: few consecutive pairs match
     sparse = {k: v for k, v in room.items() if rng.random() < 0.3}
-    assert not colmap.is_sequence(*colmap.sequence_evidence(n, sparse, 15, 10))
-    assert colmap.sequence_evidence(1, {}, 15, 10) == (0.0, 0.0)
+    assert not matching.is_sequence(*matching.sequence_evidence(n, sparse, 15, 10))
+    assert matching.sequence_evidence(1, {}, 15, 10) == (0.0, 0.0)

@@ -1,0 +1,170 @@
+"""The pycolmap calls of ``radiance poses``, each run inside a child process:
+``python -m radiance.poses.colmap_stages STAGE ARGS.json RESULT.json`` (started by ``stage_runner``).
+
+A child keeps glog's hundreds of lines out of the user's terminal (they go to SCENE/colmap/log.txt), a
+COLMAP crash out of the user's process, and pycolmap out of any process that later writes PNGs with Pillow
+(pycolmap imported first corrupts Pillow's PNG encoder's heap). Stages: features (SIFT, one shared
+SIMPLE_RADIAL camera by default, longest side ``max_size``), match (see ``matching``), map (incremental,
+init_min_tri_angle 4 as LLFF, unreliable views dropped), undistort (PINHOLE).
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from radiance.files import write_text
+from radiance.poses.matching import is_sequence, sequence_evidence
+
+
+def features(a: dict) -> dict:
+    """SIFT features of ``a["names"]`` in ``a["image_dir"]`` into the database ``a["database"]``."""
+    import pycolmap
+
+    opts = pycolmap.FeatureExtractionOptions()
+    opts.max_image_size = a["max_size"]
+    opts.sift.max_num_features = a["max_features"]
+    opts.num_threads = a["num_threads"]
+    reader = pycolmap.ImageReaderOptions()
+    reader.camera_model = a["camera_model"]
+    mode = pycolmap.CameraMode.SINGLE if a["single_camera"] else pycolmap.CameraMode.PER_IMAGE
+    pycolmap.extract_features(a["database"], a["image_dir"], image_names=a["names"], camera_mode=mode,
+                              reader_options=reader, extraction_options=opts)
+    return {}
+
+
+def database_evidence(database: str, names: list[str], min_inliers: int, window: int) -> tuple[float, float]:
+    """``sequence_evidence`` of the verified pairs in a COLMAP database (photos in ``names`` order)."""
+    import pycolmap
+
+    db = pycolmap.Database.open(database)
+    try:
+        index = {im.image_id: names.index(im.name) for im in db.read_all_images()}
+        pair_ids, counts = db.read_two_view_geometry_num_inliers()
+        inliers = {}
+        for pid, k in zip(pair_ids, counts):
+            i, j = sorted(index[a] for a in pycolmap.pair_id_to_image_pair(pid))
+            inliers[(i, j)] = int(k)
+    finally:
+        db.close()
+    return sequence_evidence(len(names), inliers, min_inliers, window)
+
+
+def clear_matches(database: str) -> None:
+    """Forget every match and verified pair geometry in a COLMAP database (features stay)."""
+    import pycolmap
+
+    db = pycolmap.Database.open(database)
+    try:
+        db.clear_matches()
+        db.clear_two_view_geometries()
+    finally:
+        db.close()
+
+
+def match(a: dict) -> dict:
+    """Sequential matching inside a window of ``overlap`` neighbours (no quadratic jumps: see
+    ``radiance.poses.matching``), then exhaustive matching when the photos are not a sequence."""
+    import pycolmap
+
+    clear_matches(a["database"])  # a rerun with other settings matches every pair again
+    matching = pycolmap.FeatureMatchingOptions()
+    matching.num_threads = a["num_threads"]
+    used = a["matcher"]
+    if used in ("auto", "sequential"):
+        pairing = pycolmap.SequentialPairingOptions()
+        pairing.overlap = a["overlap"]
+        pairing.quadratic_overlap = False
+        pycolmap.match_sequential(a["database"], matching_options=matching, pairing_options=pairing)
+        if used == "auto":
+            consecutive, neighbour = database_evidence(a["database"], a["names"], a["min_inliers"], a["overlap"])
+            used = "sequential" if is_sequence(consecutive, neighbour) else "exhaustive"
+            print(f"RADIANCE consecutive photos matched: {consecutive:.0%}, best match the next or previous "
+                  f"photo: {neighbour:.0%} -> {used}", file=sys.stderr, flush=True)
+    if used == "exhaustive":  # unguided, the pairs already matched above are skipped by COLMAP
+        if a["guided"]:  # guided: every pair again, each under its verified geometry (PosesOptions.guided)
+            clear_matches(a["database"])
+            matching.guided_matching = True
+        pycolmap.match_exhaustive(a["database"], matching_options=matching)
+    consecutive, neighbour = database_evidence(a["database"], a["names"], a["min_inliers"], a["overlap"])
+    return {"matcher": used, "sequence_fraction": consecutive, "neighbour_fraction": neighbour}
+
+
+def mapping(a: dict) -> dict:
+    """Incremental mapping into ``a["out"]``/<k>; every model's folder, photo names, points and error."""
+    import pycolmap
+
+    opts = pycolmap.IncrementalPipelineOptions()
+    opts.mapper.init_min_tri_angle = a["init_min_tri_angle"]
+    opts.multiple_models = True
+    opts.min_model_size = 3  # report small separate models by name instead of silently dropping them
+    opts.num_threads = a["num_threads"]
+    opts.random_seed = a["seed"]
+    opts.extract_colors = False
+    out = Path(a["out"])
+    out.mkdir(parents=True, exist_ok=True)
+    recs = pycolmap.incremental_mapping(a["database"], a["image_dir"], str(out), options=opts)
+    dropped = []
+    if recs:
+        k, rec = max(recs.items(), key=lambda kv: kv[1].num_reg_images())
+        dropped = drop_unreliable(rec, a["unreliable_error_ratio"])
+        if dropped:
+            rec.write_binary(str(out / str(k)))
+    models = []
+    for k, rec in sorted(recs.items()):
+        names = sorted(im.name for im in rec.images.values() if im.has_pose)
+        models.append({"dir": str(out / str(k)), "names": names, "points": rec.num_points3D(),
+                       "reproj": float(rec.compute_mean_reprojection_error())})
+    return {"models": sorted(models, key=lambda m: -len(m["names"])), "dropped": dropped}
+
+
+def drop_unreliable(rec, error_ratio: float) -> list[str]:
+    """Deregister images the mapper placed on little, badly fitting evidence; returns their names.
+
+    Measured: a misplaced view (50-58 degrees off the truth, in a rendered orbit at 640 px) kept 0.13x
+    the median image's observations at 5.5x the median image's reprojection error; correctly placed
+    views of the beer walk and the renders stay within 1.7x the error (some at 0.2x the observations).
+    So: dropped when the median error is over ``error_ratio`` (3, sfm.UNRELIABLE_ERROR_RATIO) x the
+    typical one AND it keeps under half the typical observations.
+    """
+    stats = {}
+    for im in rec.images.values():
+        if im.has_pose:
+            errs = [rec.points3D[p.point3D_id].error for p in im.points2D if p.has_point3D()]
+            stats[im.image_id] = (len(errs), float(np.median(errs)) if errs else np.inf)
+    if len(stats) < 3:
+        return []
+    obs_med = np.median([n for n, _ in stats.values()])
+    err_med = np.median([e for _, e in stats.values()])
+    bad = [i for i, (n, e) in stats.items() if e > error_ratio * err_med and n < 0.5 * obs_med]
+    names = []
+    for i in bad:
+        names.append(rec.images[i].name)
+        rec.deregister_frame(rec.images[i].frame_id)
+    return sorted(names)
+
+
+def undistort(a: dict) -> dict:
+    """Undistort the model ``a["model"]`` to PINHOLE: ``a["out"]``/images and ``a["out"]``/sparse."""
+    import pycolmap
+
+    pycolmap.undistort_images(a["out"], a["model"], a["image_dir"], num_threads=a["num_threads"])
+    return {}
+
+
+STAGES = {"features": features, "match": match, "map": mapping, "undistort": undistort}
+
+
+def main(argv: list[str]) -> int:
+    """``STAGE ARGS.json RESULT.json``: run STAGE on the arguments, write its result as JSON."""
+    stage, args_path, result_path = argv
+    result = STAGES[stage](json.loads(Path(args_path).read_text()))
+    write_text(result_path, json.dumps(result))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main(sys.argv[1:]))

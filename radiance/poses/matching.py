@@ -1,0 +1,58 @@
+"""Choosing how photos are matched: a walk or video is matched with its neighbours only, an unordered set
+exhaustively; and spotting a folded model afterwards. Pure Python (no pycolmap), so the user's process and
+the COLMAP child both use it.
+
+Why. A capture walked around a symmetric object (a round can on repetitive floor tiles) has photos from
+opposite sides that look alike; any matcher that pairs far-apart photos (exhaustive, or COLMAP's
+sequential default with ``quadratic_overlap``, which pairs i with i+2^k) lets those false pairs fold the
+model (beer: a 169-175 degree jump between consecutive frames). Frames of a walk or video only need their
+neighbours, so ``auto`` first matches each photo with its next ``overlap`` (10) photos by name, no
+quadratic jumps; if at least 80% of consecutive photos then match each other, and for at least half the
+photos the best match is the next or previous photo (``sequence_evidence``: photos that all overlap, views
+inside a room, pass the first test in any order), the set is a sequence and that is all, else (an
+unordered photo set) guided exhaustive matching is added (``PosesOptions.guided``). Loop detection would
+need a vocabulary-tree file that is not available offline. A finished model whose consecutive photos turn
+more than 60 degrees, in a set that behaves like a sequence, gets a warning (``folds``).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+MATCHERS = ("auto", "exhaustive", "sequential")
+SEQUENCE_FRACTION = 0.8  # this share of consecutive photos matching each other ...
+NEIGHBOUR_FRACTION = 0.5  # ... and this share best matching the next or previous one: a sequence
+MIN_INLIERS = 15  # verified inliers for two photos to count as matching each other
+FOLD_DEG = 60.0  # consecutive frames of a walk or a video never turn this much
+
+
+def sequence_evidence(n: int, inliers: dict[tuple[int, int], int], min_inliers: int,
+                      window: int) -> tuple[float, float]:
+    """How much photos 0..n-1 (name order) behave like frames of a walk: (share of consecutive pairs with
+    at least ``min_inliers`` verified inliers, share of photos whose best-matching photo within ``window``
+    places is an immediate neighbour). ``inliers``: (i, j), i < j -> verified inliers; missing pairs count 0.
+
+    The first alone mistakes an unordered set whose photos all overlap (views inside a room) for a walk;
+    the second tells them apart: in a walk the next frame is the closest view (beer: 99% of photos), in
+    an unordered set one of the ~2 x window candidates by chance (a rendered set: 10%).
+    """
+    if n < 2:
+        return 0.0, 0.0
+    consecutive = sum(inliers.get((i, i + 1), 0) >= min_inliers for i in range(n - 1)) / (n - 1)
+    best_is_neighbour = 0
+    for i in range(n):
+        near = [j for j in range(max(0, i - window), min(n, i + window + 1)) if j != i]
+        best = max(near, key=lambda j: inliers.get((min(i, j), max(i, j)), 0))
+        best_is_neighbour += abs(best - i) == 1
+    return consecutive, best_is_neighbour / n
+
+
+def is_sequence(consecutive: float, neighbour: float) -> bool:
+    """Whether photos with this ``sequence_evidence`` are frames of a walk or a video."""
+    return consecutive >= SEQUENCE_FRACTION and neighbour >= NEIGHBOUR_FRACTION
+
+
+def folds(names: tuple[str, ...], jumps_deg: np.ndarray) -> list[tuple[str, str, float]]:
+    """(photo, next photo, degrees) for every turn above FOLD_DEG between consecutive ``names``;
+    jumps_deg: (N-1,) degrees between photo i and i+1."""
+    return [(names[i], names[i + 1], float(d)) for i, d in enumerate(jumps_deg) if d > FOLD_DEG]

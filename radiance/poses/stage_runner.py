@@ -1,0 +1,107 @@
+"""Running one COLMAP stage from the user's process: start ``python -m radiance.poses.colmap_stages`` as a
+child, copy its glog lines into SCENE/colmap/log.txt, turn them into a progress bar, and read its result.
+
+A stage that fails on good input (COLMAP crashed or gave up) raises StageError naming the stage and the
+log; one that failed because the disk filled up raises the one-line disk-full InputError instead.
+"""
+
+from __future__ import annotations
+
+import errno
+import json
+import re
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+from radiance.errors import StageError
+from radiance.files import os_error, write_text
+from radiance.poses.progress import StageBar
+
+PROGRESS = {  # glog line -> (done, total) for each stage's progress bar
+    "features": re.compile(r"Processed file \[(\d+)/(\d+)\]"),
+    "match": re.compile(r"Processing (?:image|block) \[(\d+)/(\d+)"),
+    "map": re.compile(r"Registering image #\d+ \(num_reg_frames=(\d+)\)"),
+    "undistort": re.compile(r"Undistorting image \[(\d+)/(\d+)\]"),
+}
+LABELS = {"features": "features", "match": "matching", "map": "mapping", "undistort": "undistortion"}
+GLOG_PREFIX = re.compile(r"^[IWEF]\d+ [\d:.]+ +\d+ \S+\] ")
+# what COLMAP, SQLite and Python print when a write finds the disk full
+DISK_FULL_SIGNS = ("No space left on device", "disk is full", "Disk quota exceeded", "out of disk space")
+NEARLY_FULL_BYTES = 1 << 20  # a stage that failed with less free space than this ran out of it
+
+
+def run_stage(stage: str, args: dict, work: Path, total: int) -> dict:
+    """Run ``stage`` (a key of colmap_stages.STAGES) on ``args`` in a child; its result dict.
+
+    work: SCENE/colmap (args, result and log.txt go there); total: images, for the progress bar.
+    Raises StageError when the child fails, InputError when the disk is full.
+    """
+    args_path, result_path = work / f"{stage}.args.json", work / f"{stage}.result.json"
+    write_text(args_path, json.dumps(args))
+    result_path.unlink(missing_ok=True)
+    log_path = work / "log.txt"
+    cmd = [sys.executable, "-m", "radiance.poses.colmap_stages", stage, str(args_path), str(result_path)]
+    with StageBar(total, LABELS[stage]) as bar:
+        rc, tail, disk_full = _follow(cmd, log_path, stage, total, bar)
+        if rc != 0 or not result_path.is_file():
+            if disk_full or shutil.disk_usage(work).free < NEARLY_FULL_BYTES:
+                raise os_error(OSError(errno.ENOSPC, "No space left on device"), work)
+            last = GLOG_PREFIX.sub("", tail[-1]) if tail else ""
+            why = f"exit code {rc}" if rc >= 0 else f"killed by signal {-rc}"
+            cause = subprocess.CalledProcessError(rc, cmd, "\n".join(tail))
+            raise StageError(f"COLMAP's {LABELS[stage]} stage failed ({why}: {last[:160]}); full log in "
+                             f"{log_path}; --force starts every stage over") from cause
+        result = json.loads(result_path.read_text())
+        bar.n = (len(result["models"][0]["names"]) if result["models"] else bar.n) if stage == "map" else bar.total
+        bar.refresh()
+    return result
+
+
+def _follow(cmd: list[str], log_path: Path, stage: str, total: int, bar) -> tuple[int, list[str], bool]:
+    """Run ``cmd``, appending its output to ``log_path`` and showing progress on ``bar``.
+
+    Returns (exit code, its last 5 lines, whether a line said the disk is full). A log that cannot be
+    written (a full disk) stops the child and raises the one-line InputError."""
+    try:
+        log = open(log_path, "a", buffering=1)  # line-buffered: a full disk shows at the line, not at close
+    except OSError as exc:
+        raise os_error(exc, log_path) from None
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, errors="replace")
+    tail: list[str] = []
+    disk_full = False
+    try:
+        log.write(f"==== {stage}\n")
+        for line in proc.stdout:
+            log.write(line)
+            tail = (tail + [line.rstrip()])[-5:]
+            disk_full = disk_full or any(s in line for s in DISK_FULL_SIGNS)
+            _show(stage, line, total, bar)
+        return proc.wait(), tail, disk_full
+    except OSError as exc:
+        raise os_error(exc, log_path) from None
+    finally:
+        if proc.poll() is None:  # stopped early (an error, Ctrl-C): the child goes too
+            proc.kill()
+            proc.wait()
+        proc.stdout.close()
+        try:
+            log.close()
+        except OSError:
+            pass  # only after a failed write, which is already being reported
+
+
+def _show(stage: str, line: str, total: int, bar) -> None:
+    """Move ``bar`` on a glog progress line; print the child's RADIANCE notes above it."""
+    m = PROGRESS[stage].search(line)
+    if m:
+        if stage == "map":  # the mapper may restart (several models): show the most registered
+            bar.n = max(bar.n, min(int(m.group(1)), total))
+        elif stage == "match":
+            bar.n = min(int(m.group(1)), bar.total)
+        else:
+            bar.total, bar.n = int(m.group(2)), int(m.group(1))
+        bar.refresh()
+    elif line.startswith("RADIANCE "):
+        bar.write(line[len("RADIANCE "):].rstrip(), file=sys.stderr)
