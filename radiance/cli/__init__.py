@@ -9,7 +9,6 @@ messages to stderr (radiance.log).
 from __future__ import annotations
 
 import argparse
-import logging
 import sys
 import traceback
 
@@ -41,13 +40,13 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     """Entry point of ``radiance``; returns the exit status (see the module docstring)."""
-    debug = "--debug" in (sys.argv[1:] if argv is None else argv)
-    logs.configure(debug)
+    logs.configure()
     try:
         args = build_parser().parse_args(argv)
     except UsageError as exc:
-        return _fail(exc.prog, exc, 2, debug)
-    name = f"radiance {args.command}"
+        return _fail(exc.prog, exc, 2, "--debug" in (sys.argv[1:] if argv is None else argv))
+    debug, name = args.debug, f"radiance {args.command}"
+    logs.configure(debug)
     try:
         return COMMANDS[args.command][1](args)
     except InputError as exc:
@@ -67,7 +66,6 @@ def _fail(name: str, exc: BaseException, status: int, debug: bool, text: str | N
     elif text is not None:
         print(f"{name}: {text}", file=sys.stderr)
     else:
-        cause = " (--debug shows its cause)" if exc.__cause__ is not None else ""
+        cause = " (--debug shows its cause)" if isinstance(exc, StageError) and exc.__cause__ is not None else ""
         print(f"{name}: error: {exc}{cause}", file=sys.stderr)
-    logging.getLogger(__name__).debug("exit status %d", status)
     return status

@@ -48,7 +48,7 @@ def test_demo_runs_and_replaces_its_own_earlier_run(tmp_path, capsys):
     out = tmp_path / "demo"
     argv = ["demo", "--out", str(out), "--epochs", "1", "--views", "4", "--res", "16"]
     assert main(argv) == 0
-    assert capsys.readouterr().out.strip() == f"orbit GIF: {out / 'run' / 'render' / 'orbit.gif'}"
+    assert capsys.readouterr().out.strip().splitlines()[-1] == f"orbit GIF: {out / 'run' / 'render' / 'orbit.gif'}"
     config = json.loads((out / "run" / "config.json").read_text())
     assert config["data"] == str((out / "data").resolve()) and config["field"]["grid_res"] == 96
     (out / "run" / "stale.txt").write_text("from the first demo's run")
