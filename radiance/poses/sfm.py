@@ -137,6 +137,7 @@ def run_poses(photos_dir, scene, opts: PosesOptions = PosesOptions()) -> PosesRe
 
 
 def _check_options(opts: PosesOptions) -> None:
+    """InputError for a setting no stage can run with."""
     if opts.matcher not in matching.MATCHERS:
         raise InputError(f"unknown matcher {opts.matcher!r}; use auto, exhaustive or sequential")
     if opts.max_size < 100:
@@ -164,6 +165,7 @@ def _prepare(photos_dir: Path, scene: Path) -> _Intake:
 
 
 def _timed(times: list, stage: str, fn: Callable):
+    """``fn()``, its wall time appended to ``times`` as (stage, seconds)."""
     t = time.perf_counter()
     out = fn()
     times.append((stage, time.perf_counter() - t))

@@ -68,7 +68,11 @@ def _follow(cmd: list[str], log_path: Path, stage: str, total: int, bar) -> tupl
         log = open(log_path, "a", buffering=1)  # line-buffered: a full disk shows at the line, not at close
     except OSError as exc:
         raise os_error(exc, log_path) from None
-    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, errors="replace")
+    try:
+        proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, errors="replace")
+    except OSError as exc:
+        log.close()
+        raise StageError(f"cannot start COLMAP's {LABELS[stage]} stage ({exc.strerror or exc})") from exc
     tail: list[str] = []
     disk_full = False
     try:
@@ -89,7 +93,7 @@ def _follow(cmd: list[str], log_path: Path, stage: str, total: int, bar) -> tupl
         try:
             log.close()
         except OSError:
-            pass  # only after a failed write, which is already being reported
+            pass  # line buffering leaves only the rest of a failed write to flush, and that is reported
 
 
 def _show(stage: str, line: str, total: int, bar) -> None:
