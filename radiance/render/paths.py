@@ -1,9 +1,9 @@
 """Render paths: the Cameras a render moves along, through a capture's scene frame (radiance.frame).
 
 Pure numpy: cameras (camera.Camera, OpenCV axes: +x right, +y down, +z forward) in, Cameras out; world
-units throughout. Three paths: an orbit around the object (a synthetic scene's box centre, or the circle
-that a real capture's photographer walked), and for a forward-facing capture an LLFF-style spiral through
-the photos' positions. Every path camera has the first photo's focal lengths (scaled to the requested
+units throughout. Two kinds of path: an orbit around the object (around a synthetic scene's box centre, or
+along the circle that a real capture's photographer walked), and for a forward-facing capture an
+LLFF-style spiral through the photos' positions. Every path camera has the first photo's focal lengths (scaled to the requested
 width) and a centred principal point.
 """
 
