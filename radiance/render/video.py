@@ -1,5 +1,5 @@
-"""A render path's frames as a looping GIF and, where the optional imageio-ffmpeg package is installed
-(``pip install imageio-ffmpeg``: it ships its own ffmpeg), an H.264 MP4 beside it.
+"""A render path's frames as a looping GIF and an H.264 MP4 beside it (imageio-ffmpeg, a dependency,
+ships its own ffmpeg).
 
 Frames are (H, W, 3) uint8 sRGB images, all of one size. Each file is replaced atomically
 (radiance.files.atomic_path).
@@ -7,18 +7,12 @@ Frames are (H, W, 3) uint8 sRGB images, all of one size. Each file is replaced a
 
 from __future__ import annotations
 
-import importlib.util
 from pathlib import Path
 
 import numpy as np
 
 from radiance.errors import StageError
 from radiance.files import atomic_path
-
-
-def mp4_available() -> bool:
-    """Whether imageio can write MP4 files here (the imageio-ffmpeg package is installed)."""
-    return importlib.util.find_spec("imageio_ffmpeg") is not None
 
 
 def write_gif(path: Path | str, frames: list[np.ndarray], fps: int = 24) -> None:
@@ -48,12 +42,10 @@ def write_mp4(path: Path | str, frames: list[np.ndarray], fps: int = 24) -> None
 
 
 def write_animation(path: Path | str, frames: list[np.ndarray], fps: int = 24) -> list[str]:
-    """Write ``frames`` as the GIF ``path`` and, when mp4_available(), the MP4 beside it (same name,
-    .mp4). Returns the names of the files written."""
+    """Write ``frames`` as the GIF ``path`` and the MP4 beside it (same name, .mp4). Returns the names of
+    the files written."""
     path = Path(path)
     write_gif(path, frames, fps)
-    if not mp4_available():
-        return [path.name]
     mp4 = path.with_suffix(".mp4")
     write_mp4(mp4, frames, fps)
     return [path.name, mp4.name]

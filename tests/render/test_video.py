@@ -3,7 +3,6 @@ to the frames, an odd size cropped to even."""
 
 import imageio.v3 as iio
 import numpy as np
-import pytest
 from PIL import Image
 
 from radiance.render import video
@@ -24,11 +23,8 @@ def test_gif_loops_and_holds_every_frame(tmp_path):
     assert [p.name for p in tmp_path.iterdir()] == ["a.gif"]
 
 
-def test_animation_writes_an_mp4_beside_the_gif_when_ffmpeg_is_there(tmp_path):
+def test_animation_writes_an_mp4_beside_the_gif(tmp_path):
     names = video.write_animation(tmp_path / "orbit.gif", frames(4, 9, 11))
-    if not video.mp4_available():
-        assert names == ["orbit.gif"]
-        pytest.skip("imageio-ffmpeg is not installed")
     assert names == ["orbit.gif", "orbit.mp4"]
     back = iio.imread(tmp_path / "orbit.mp4", index=None, extension=".mp4")
     assert back.shape[:3] == (4, 8, 10)  # yuv420p: odd sizes lose a row and a column
