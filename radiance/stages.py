@@ -22,7 +22,8 @@ def latest_epoch(run_dir: Path) -> int:
 def check_fit_target(cfg: RunConfig, run_dir: Path, resume: bool) -> None:
     """InputError, before anything is written, when ``run_dir`` cannot take this fit: not writable, or
     (resume) already past cfg.fit.epochs."""
-    check_writable(run_dir, "--resume RUN" if resume else "--out")
+    check_writable(run_dir, "run folder, or copy this one somewhere writable and resume the copy" if resume else
+                   "--out")
     done = latest_epoch(run_dir)
     if resume and cfg.fit.epochs < done:
         raise InputError(f"{run_dir} already has {done} epochs; --epochs must be at least that")

@@ -118,7 +118,7 @@ def add_render(sub):
     p.add_argument("--epoch", type=arg_type(positive_int), help="checkpoint epoch (default: the newest)")
     add_render_flags(p)
     p.add_argument("--device", choices=DEVICES, default="cpu", help="device to render on (default cpu)")
-    p.add_argument("--no-progress", action="store_true")
+    p.add_argument("--no-progress", action="store_true", help="no progress bars")
 
 
 def cmd_render(args) -> int:

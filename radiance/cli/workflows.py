@@ -91,7 +91,7 @@ def add_compare(sub):
     p.add_argument("--epochs", default="10,15,20", help="epochs to report, comma-separated (default 10,15,20); "
                                                         "each model trains the largest")
     add_preset_flag(p)
-    p.add_argument("--no-progress", action="store_true")
+    p.add_argument("--no-progress", action="store_true", help="no progress bars")
     add_setting_flags(p, skip=("model", "epochs"))  # --models and --epochs above; a model's own flags reach it
 
 
