@@ -9,6 +9,7 @@ import pytest
 
 from radiance import camera, frame
 from radiance.camera import Camera
+from radiance.render import paths
 
 F, W, H = 200.0, 200, 150  # fov_x 53.1 deg, fov_y 41.1 deg: the narrower half-angle is atan(75 / 200)
 HALF_FOV = math.atan(H / 2 / F)
@@ -186,22 +187,22 @@ def test_circle_fit_recovers_a_tilted_circle(arc_deg):
     a, b = basis(normal)
     t = np.radians(rng.uniform(0, arc_deg, 40))
     pts = centre + radius * (np.cos(t)[:, None] * a + np.sin(t)[:, None] * b) + rng.normal(0, 0.01, (40, 3))
-    got_c, got_n, got_r = frame.fit_circle(pts)
+    got_c, got_n, got_r = paths.fit_circle(pts)
     assert np.linalg.norm(got_c - centre) < 0.03 and got_r == pytest.approx(radius, abs=0.03)
     assert min(angle_deg(got_n, normal), angle_deg(-got_n, normal)) < 1.0
     with pytest.raises(ValueError):
-        frame.fit_circle(np.outer(np.arange(5.0), [1, 2, 3]))  # a line
+        paths.fit_circle(np.outer(np.arange(5.0), [1, 2, 3]))  # a line
 
 
 @pytest.mark.parametrize("around_center", [True, False])
 def test_orbit_of_a_wobbly_loop_is_smooth_and_looks_at_the_centre(around_center):
     cams = handheld_loop()
     f = frame.scene_frame(cams)
-    path = frame.orbit_path(cams, f, 90, around_center=around_center)
+    path = paths.orbit_path(cams, f, 90, around_center=around_center)
     eyes = np.stack([c.center for c in path])
     steps = np.linalg.norm(np.diff(np.vstack([eyes, eyes[:1]]), axis=0), axis=1)
     assert steps.max() < 1.02 * steps.min()  # evenly spaced on one closed circle
-    middle, normal, radius = frame.orbit_circle(cams, f, around_center)
+    middle, normal, radius = paths.orbit_circle(cams, f, around_center)
     assert radius == pytest.approx(4.0, abs=0.15)  # the walk's mean radius
     assert angle_deg(normal, UP) < 3.0 and np.allclose(np.abs((eyes - middle) @ normal), 0, atol=1e-9)
     for c in path:
@@ -214,16 +215,16 @@ def test_orbit_of_a_wobbly_loop_is_smooth_and_looks_at_the_centre(around_center)
     assert np.linalg.norm(eyes[0] - cams[0].center) < 0.5  # starts beside photo 0...
     ahead = [np.linalg.norm(eyes[k] - cams[6].center) for k in (9, -9)]
     assert ahead[0] < ahead[1]  # ...and turns the way the photographer walked
-    backwards = frame.orbit_path(cams[::-1], f, 90, around_center=around_center)
+    backwards = paths.orbit_path(cams[::-1], f, 90, around_center=around_center)
     gap = [np.linalg.norm(backwards[k].center - cams[-7].center) for k in (9, -9)]
     assert gap[0] < gap[1]
 
 
 def test_path_intrinsics_resize_and_centre_the_principal_point():
     cam = Camera(np.eye(4), 100.0, 100.0, 60.0, 40.0, 200, 100)
-    assert frame.path_intrinsics(cam) == (100.0, 100.0, 200, 100)
-    assert frame.path_intrinsics(cam, 50) == (25.0, 25.0, 50, 25)
-    path = frame.orbit_path(handheld_loop(), frame.scene_frame(handheld_loop()), 4, size=50)
+    assert paths.path_intrinsics(cam) == (100.0, 100.0, 200, 100)
+    assert paths.path_intrinsics(cam, 50) == (25.0, 25.0, 50, 25)
+    path = paths.orbit_path(handheld_loop(), frame.scene_frame(handheld_loop()), 4, size=50)
     assert (path[0].width, path[0].height, path[0].cx, path[0].cy) == (50, 38, 25.0, 19.0)
 
 
@@ -231,7 +232,7 @@ def test_path_intrinsics_resize_and_centre_the_principal_point():
 
 def test_spiral_faces_forward_and_stays_within_the_rig_and_bounds():
     cams, bounds = llff_rig(n=30)
-    path = frame.spiral_path(cams, bounds, 60)
+    path = paths.spiral_path(cams, bounds, 60)
     assert len(path) == 60
     centers = np.stack([c.center for c in cams])
     mean_axis = unit(np.mean([c.world_from_cam[:3, 2] for c in cams], axis=0))
