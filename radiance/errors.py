@@ -19,3 +19,6 @@ class Interrupted(Exception):
         super().__init__(f"interrupted by signal {signum}")
         self.signum = signum
         self.exit_code = 128 + signum
+
+    def __reduce__(self):  # rebuilt from its signal number when it crosses a process boundary
+        return Interrupted, (self.signum,)
