@@ -26,17 +26,21 @@ def main() -> None:
     import drjit as dr
     import mitsuba as mi
 
-    from radiance import fit
+    from radiance.train.fit import train_step
+    from radiance.train.rays import training_rays
+    from radiance.train.run import load_run, open_run
+    from radiance.train.scene import resolve_background
 
-    cfg, ds = fit.load_run(args.run)
-    field, opt, _ = fit.restore_run(args.run, cfg, ds, fit.latest_epoch(args.run))
-    background = fit.resolve_background(cfg, ds)
-    rays = fit.training_rays(ds)
+    cfg, ds = load_run(args.run)
+    run = open_run(args.run, None, cfg, ds)
+    field, opt = run.model.field, run.opt
+    background = resolve_background(cfg, run.scene)
+    rays = training_rays(ds)
     perm = mi.UInt32(np.random.default_rng(0).permutation(rays.count).astype(np.uint32))
     n = args.batch_rays
 
     def step(i):
-        loss, out = fit.train_step(field, opt, rays, perm, i * n, n, i, background, cfg)
+        loss, out = train_step(run.model, opt, rays, perm, i * n, n, i, background)
         loss.numpy()
         return out
 
@@ -64,7 +68,7 @@ def print_thresholds(field, rays, n: int) -> None:
     import drjit as dr
     import mitsuba as mi
 
-    from radiance.render import composite_weights, march
+    from radiance.field.volume import composite_weights, march
 
     ids = mi.UInt32(np.random.default_rng(1).choice(rays.count, n).astype(np.uint32))
     o, d = dr.gather(mi.Array3f, rays.origins, ids), dr.gather(mi.Array3f, rays.dirs, ids)

@@ -46,7 +46,7 @@ def main() -> int:
                  "--no-progress", *grid]):
         return 1
     wall = time.perf_counter() - t0
-    from radiance.fit import read_metrics
+    from radiance.train.records import read_metrics
 
     records = read_metrics(run)
     print("\nepoch  psnr(dB)  ssim    train_s  rays/s    samples/s  grid")

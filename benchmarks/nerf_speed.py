@@ -1,6 +1,6 @@
 """Training speed of the Dr.Jit MLP NeRF at the paper's settings (8 x 256, 64 + 128 samples, 1024-ray steps).
 
-Times --steps training steps (after --warmup) of ``radiance.fit.train_step`` on a dataset (default: the
+Times --steps training steps (after --warmup) of ``radiance.train.fit.train_step`` on a dataset (default: the
 `table` scene at 100x100 that benchmarks/compare.py renders) and prints seconds per step, training rays/s,
 network samples/s and "full rays"/s (samples / (64 + 64 + 128): rays that each get every sample, as in a
 PyTorch NeRF; rays that miss the scene's box get no samples here), plus a 256x256x4096 sgemm's rate
@@ -42,17 +42,22 @@ def main() -> int:
     import drjit as dr
     import mitsuba as mi
 
-    from radiance import fit as fitting
     from radiance.config import RunConfig
-    from radiance.dataset import load_dataset
+    from radiance.data import load_dataset
+    from radiance.train.fit import train_step
+    from radiance.train.optim import make_optimizer, set_learning_rates
+    from radiance.train.rays import training_rays
+    from radiance.train.registry import build_model
+    from radiance.train.scene import resolve_background, scene_of
 
     cfg = RunConfig.default("nerf")
     cfg.fit.batch_rays = args.batch_rays
     ds = load_dataset(args.data)
-    field = fitting.make_field(cfg, ds)
-    background = fitting.resolve_background(cfg, ds)
-    opt = fitting.make_optimizer(cfg, field.initial_params(), background)
-    rays = fitting.training_rays(ds)
+    model = build_model(cfg, scene_of(ds))
+    field = model.field
+    background = resolve_background(cfg, ds)
+    opt = make_optimizer(model, field.initial_params(), background)
+    rays = training_rays(ds)
     perm = mi.UInt32(np.random.default_rng(0).permutation(rays.count).astype(np.uint32))
     n = args.batch_rays
     times, samples = [], 0
@@ -60,8 +65,8 @@ def main() -> int:
         if i == args.warmup:
             print(f"sgemm 256x256x4096 before timing: {gemm_rate():.0f} GFLOP/s")
         t0 = time.perf_counter()
-        fitting.set_learning_rates(opt, cfg, i / 1000)
-        loss, out = fitting.train_step(field, opt, rays, perm, n * i, n, i, background, cfg)
+        set_learning_rates(opt, model, i / 1000)
+        loss, out = train_step(model, opt, rays, perm, n * i, n, i, background)
         float(loss[0])
         dr.sync_thread()
         if i >= args.warmup:

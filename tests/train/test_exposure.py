@@ -6,8 +6,11 @@ import json
 
 import numpy as np
 import PIL.Image
+import pytest
 
 from radiance.cli import main
+
+pytestmark = pytest.mark.slow  # synthesizes and fits
 
 SYNTH = ["--views", "12", "--test-views", "3", "--res", "32", "--spp", "16", "--seed", "5"]
 

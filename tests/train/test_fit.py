@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import re
 import signal
 import subprocess
 import sys
@@ -13,12 +14,21 @@ import mitsuba as mi
 import numpy as np
 import pytest
 
-from radiance.train import fit as fitting
 from radiance.cli import main
-from radiance.data.dataset import load_dataset
-from radiance.render.views import psnr
-from radiance.field.volume import render_image
+from radiance.config import RunConfig
+from radiance.train.checkpoint import latest_epoch, load_checkpoint, restore, save_checkpoint
+from radiance.train.fit import train_step
+from radiance.train.optim import make_optimizer, set_learning_rates
+from radiance.train.rays import training_rays
+from radiance.train.records import read_metrics
+from radiance.train.registry import build_model
+from radiance.train.run import load_run, open_run
+from radiance.train.scene import resolve_background, scene_of
+from radiance.data import load_dataset
+from radiance.metrics import psnr
+from radiance.render.image import render_image
 
+pytestmark = pytest.mark.slow  # every test here fits or renders
 
 
 def test_fit_beats_mean_colour_by_a_wide_margin(data, run):
@@ -35,15 +45,15 @@ def test_fit_beats_mean_colour_by_a_wide_margin(data, run):
 
 
 def test_checkpoint_round_trip_renders_the_same_image(data, run):
-    cfg, ds = fitting.load_run(run)
-    field, opt, bg = fitting.restore_run(run, cfg, ds, 6)
-    first = render_image(field, ds.cameras[ds.test[0]], bg, 4096)[0]
-    fitting.save_checkpoint(run / "copy.npz", field, opt, 6, 0, 0.0)
-    field2, _, bg2 = fitting.restore_run(run, cfg, ds, 6)  # a fresh field from the saved file
-    state = fitting.load_checkpoint(run / "copy.npz")
-    opt2 = fitting.restore(field2, state, cfg, fitting.resolve_background(cfg, ds))
-    field2.load(opt2)
-    second = render_image(field2, ds.cameras[ds.test[0]], bg2, 4096)[0]
+    cfg, ds = load_run(run)
+    restored = open_run(run, 6, cfg, ds)
+    first = render_image(restored.model.field, ds.cameras[ds.test[0]], restored.background, 4096)[0]
+    save_checkpoint(run / "copy.npz", restored.model, restored.opt, 6, 0, 0.0)
+    fresh = open_run(run, 6, cfg, ds)  # a fresh field from the saved file
+    state = load_checkpoint(run / "copy.npz")
+    opt2 = restore(fresh.model, state, resolve_background(cfg, ds), run / "copy.npz")
+    fresh.model.field.load(opt2)
+    second = render_image(fresh.model.field, ds.cameras[ds.test[0]], fresh.background, 4096)[0]
     assert first.std() > 0.05  # a real image, not the background alone
     assert np.allclose(first, second, atol=1e-6)
     (run / "copy.npz").unlink()
@@ -56,12 +66,12 @@ def test_checkpoints_are_plain_numeric_arrays(run):
 
 
 def test_a_non_numeric_state_is_refused_before_anything_is_written(run, tmp_path):
-    cfg, ds = fitting.load_run(run)
-    field, opt, _ = fitting.restore_run(run, cfg, ds, 6)
+    restored = open_run(run, 6)
+    field = restored.model.field
     state = field.state
     field.state = lambda o: {**state(o), "note": np.array(["text"], dtype=object)}
     with pytest.raises(TypeError, match="field.note"):
-        fitting.save_checkpoint(tmp_path / "ckpt" / "epoch_001.npz", field, opt, 1, 0, 0.0)
+        save_checkpoint(tmp_path / "ckpt" / "epoch_001.npz", restored.model, restored.opt, 1, 0, 0.0)
     assert not (tmp_path / "ckpt").exists()
 
 
@@ -80,9 +90,72 @@ def test_render_writes_every_file(run):
     assert iio.imread(run / "render" / "orbit.gif", index=None).shape[0] == 4
 
 
-def test_resume_after_a_kill_matches_the_uninterrupted_run(data, tmp_path):
-    whole = tmp_path / "whole"
-    assert main(["fit", str(data), "--out", str(whole), "--preset", "tiny", "--epochs", "3", "--no-progress"]) == 0
+@pytest.fixture(scope="module")
+def whole(data, tmp_path_factory):
+    """An uninterrupted 3-epoch tiny fit of ``data``: what interrupted and resumed fits must reproduce."""
+    out = tmp_path_factory.mktemp("whole") / "whole"
+    assert main(["fit", str(data), "--out", str(out), "--preset", "tiny", "--epochs", "3", "--no-progress"]) == 0
+    return out
+
+
+def start_fit(data, out, log, *flags) -> subprocess.Popen:
+    """A `radiance fit` child process of the tiny preset, its progress bar (stderr) going to the file ``log``."""
+    cmd = [sys.executable, "-m", "radiance.cli", "fit", str(data), "--out", str(out), "--preset", "tiny", *flags]
+    with open(log, "w") as fh:
+        return subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=fh)
+
+
+def wait_for_steps(proc: subprocess.Popen, log, n: int, timeout: float = 300) -> None:
+    """Return once the child's progress bar in ``log`` shows n steps done (AssertionError if it never does)."""
+    deadline = time.time() + timeout
+    while time.time() < deadline and proc.poll() is None:
+        done = [int(k) for k in re.findall(r"(\d+)/\d+ \[", log.read_text(errors="replace"))]
+        if done and max(done) >= n:
+            return
+        time.sleep(0.05)
+    raise AssertionError(f"the fit showed no {n} steps (exit {proc.poll()}): {log.read_text()[-400:]}")
+
+
+def same_epochs(run, reference) -> None:
+    """The whole-epoch records of two runs agree (as the kill test's do)."""
+    got = [r for r in read_metrics(run) if r.epoch_fraction == 1]
+    want = [r for r in read_metrics(reference) if r.epoch_fraction == 1]
+    assert [r.epoch for r in got] == [r.epoch for r in want] == [1, 2, 3]
+    for g, w in zip(got, want):
+        assert g.psnr == pytest.approx(w.psnr, abs=1e-3) and g.loss == pytest.approx(w.loss, rel=1e-4)
+
+
+@pytest.mark.parametrize("signum, code", [(signal.SIGINT, 130), (signal.SIGTERM, 143)])
+def test_a_signal_stops_the_fit_at_a_step_and_resume_finishes_it_as_if_uninterrupted(data, whole, tmp_path, signum,
+                                                                                       code):
+    out, log = tmp_path / "run", tmp_path / "fit.log"
+    proc = start_fit(data, out, log, "--epochs", "3")
+    wait_for_steps(proc, log, 3)
+    proc.send_signal(signum)
+    assert proc.wait(timeout=600) == code
+    err = log.read_text(errors="replace")
+    assert "interrupted" in err and "Traceback" not in err
+    records = read_metrics(out)
+    assert records and latest_epoch(out) == records[-1].epoch  # what was done is measured and saved
+    assert records[-1].epoch_fraction < 1 or records[-1].epoch > 1
+    assert main(["fit", "--resume", str(out), "--no-progress"]) == 0  # finishes the cut-short epoch first
+    same_epochs(out, whole)
+
+
+def test_a_second_fit_into_a_folder_in_use_is_refused(data, tmp_path):
+    out, log = tmp_path / "run", tmp_path / "first.log"
+    first = start_fit(data, out, log, "--epochs", "2")
+    wait_for_steps(first, log, 1)
+    second = subprocess.run([sys.executable, "-m", "radiance.cli", "fit", str(data), "--out", str(out), "--preset",
+                             "tiny", "--epochs", "2", "--no-progress"], capture_output=True, text=True)
+    errors = [line for line in second.stderr.splitlines() if ": error: " in line]
+    assert second.returncode == 2 and len(errors) == 1 and "in use" in errors[0], second.stderr
+    assert "Traceback" not in second.stderr
+    assert first.wait(timeout=600) == 0  # the first fit goes on undisturbed, and the folder holds it
+    assert [r.epoch for r in read_metrics(out)] == [1, 2] and latest_epoch(out) == 2
+
+
+def test_resume_after_a_kill_matches_the_uninterrupted_run(data, whole, tmp_path):
     killed = tmp_path / "killed"
     cmd = [sys.executable, "-m", "radiance.cli", "fit", str(data), "--out", str(killed), "--preset", "tiny",
            "--epochs", "3", "--no-progress"]
@@ -92,10 +165,10 @@ def test_resume_after_a_kill_matches_the_uninterrupted_run(data, tmp_path):
         time.sleep(0.05)
     proc.send_signal(signal.SIGKILL)
     assert proc.wait() == -signal.SIGKILL  # killed mid-run, not finished
-    done = fitting.latest_epoch(killed)
+    done = latest_epoch(killed)
     assert 1 <= done < 3
     for path in (killed / "ckpt").glob("epoch_*.npz"):
-        fitting.load_checkpoint(path)  # every visible checkpoint is whole
+        load_checkpoint(path)  # every visible checkpoint is whole
     assert main(["fit", "--resume", str(killed), "--no-progress"]) == 0
     records = json.loads((killed / "metrics.json").read_text())
     reference = json.loads((whole / "metrics.json").read_text())
@@ -127,20 +200,20 @@ def test_bad_checkpoint_is_one_line_error(run, tmp_path, capsys):
 
 @pytest.mark.parametrize("background_grid", [False, True])
 def test_steady_state_steps_compile_no_new_kernels(data, background_grid):
-    cfg = fitting.RunConfig.tiny()
+    cfg = RunConfig.tiny()
     if background_grid:  # as photos get it: background grid, distortion and box-entropy terms
         cfg.field.outer_res, cfg.fit.distortion_weight, cfg.fit.entropy_weight = 8, 0.01, 0.01
     ds = load_dataset(data)
-    field = fitting.make_field(cfg, ds)
-    field.entropy_on = background_grid  # fit() switches it on a quarter into the run
-    background = fitting.resolve_background(cfg, ds)
-    opt = fitting.make_optimizer(cfg, field.initial_params(), background)
-    rays = fitting.training_rays(ds)
+    model = build_model(cfg, scene_of(ds))
+    model.field.entropy_on = background_grid  # fit() switches it on a quarter into the run
+    background = resolve_background(cfg, ds)
+    opt = make_optimizer(model, model.field.initial_params(), background)
+    rays = training_rays(ds)
     perm = mi.UInt32(np.random.default_rng(0).permutation(rays.count).astype(np.uint32))
 
     def step(i):
-        fitting.set_learning_rates(opt, cfg, i / 10)  # new rates each step, as in fit()
-        loss, out = fitting.train_step(field, opt, rays, perm, 256 * i, 256, i, background, cfg)
+        set_learning_rates(opt, model, i / 10)  # new rates each step, as in fit()
+        loss, out = train_step(model, opt, rays, perm, 256 * i, 256, i, background)
         assert (out.entropy is not None) == background_grid
         return float(loss[0])
 

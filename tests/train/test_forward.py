@@ -10,8 +10,10 @@ import OpenEXR
 import pytest
 
 from radiance.cli import main
-from radiance.data.dataset import load_dataset
-from radiance.render.views import psnr
+from radiance.data import load_dataset
+from radiance.metrics import psnr
+
+pytestmark = pytest.mark.slow  # synthesizes, fits and renders
 
 SYNTH = ["--views", "10", "--test-views", "2", "--res", "32", "--spp", "16", "--seed", "4", "--rig", "forward"]
 

@@ -10,12 +10,21 @@ import mitsuba as mi
 import numpy as np
 import pytest
 
-from radiance.train import fit as fitting
 from radiance.cli import main
+from radiance.train.checkpoint import latest_epoch
+from radiance.train.fit import train_step
+from radiance.train.optim import make_optimizer, set_learning_rates
+from radiance.train.rays import training_rays
+from radiance.train.records import read_metrics
+from radiance.train.registry import build_model
+from radiance.train.run import load_run, restore_run
+from radiance.train.scene import resolve_background, scene_of
 from radiance.config import RunConfig
-from radiance.data.dataset import load_dataset
-from radiance.render.views import psnr
-from radiance.field.volume import render_image
+from radiance.data import load_dataset
+from radiance.metrics import psnr
+from radiance.render.image import render_image
+
+pytestmark = pytest.mark.slow  # every test here fits or renders
 
 
 @pytest.fixture(scope="module")
@@ -43,10 +52,10 @@ def test_nerf_beats_the_mean_colour_baseline(data, run):
 
 
 def test_checkpoint_renders_the_same_image_and_render_writes_files(data, run):
-    cfg, ds = fitting.load_run(run)
-    field, opt, bg = fitting.restore_run(run, cfg, ds, 3)
+    cfg, ds = load_run(run)
+    field, opt, bg = restore_run(run, cfg, ds, 3)
     first = render_image(field, ds.cameras[ds.test[0]], bg, 1024)[0]
-    field2, _, bg2 = fitting.restore_run(run, cfg, ds, 3)
+    field2, _, bg2 = restore_run(run, cfg, ds, 3)
     second = render_image(field2, ds.cameras[ds.test[0]], bg2, 333)[0]  # other chunking, same image
     assert first.std() > 0.05
     np.testing.assert_allclose(first, second, atol=1e-5)
@@ -59,15 +68,15 @@ def test_checkpoint_renders_the_same_image_and_render_writes_files(data, run):
 def test_nerf_steady_state_steps_compile_no_new_kernels(data):
     cfg = RunConfig.tiny("nerf")
     ds = load_dataset(data)
-    field = fitting.make_field(cfg, ds)
-    background = fitting.resolve_background(cfg, ds)
-    opt = fitting.make_optimizer(cfg, field.initial_params(), background)
-    rays = fitting.training_rays(ds)
+    model = build_model(cfg, scene_of(ds))
+    background = resolve_background(cfg, ds)
+    opt = make_optimizer(model, model.field.initial_params(), background)
+    rays = training_rays(ds)
     perm = mi.UInt32(np.random.default_rng(0).permutation(rays.count).astype(np.uint32))
 
     def step(i):  # rays hitting the box, hence array sizes, change from step to step
-        fitting.set_learning_rates(opt, cfg, i / 10)
-        loss, _ = fitting.train_step(field, opt, rays, perm, 256 * i, 256, i, background, cfg)
+        set_learning_rates(opt, model, i / 10)
+        loss, _ = train_step(model, opt, rays, perm, 256 * i, 256, i, background)
         return float(loss[0])
 
     for i in range(3):
@@ -87,12 +96,12 @@ def test_budget_stops_cleanly_with_an_evaluated_checkpoint(data, tmp_path):
     out = tmp_path / "budget"
     assert main(["fit", str(data), "--out", str(out), "--model", "nerf", "--preset", "tiny", "--epochs", "40",
                  "--budget", "0.02", "--no-progress"]) == 0
-    records = fitting.read_metrics(out)
+    records = read_metrics(out)
     last = records[-1]
     assert last.epoch < 40 and last.elapsed_s >= 0.02 * 60
-    assert fitting.latest_epoch(out) == last.epoch and np.isfinite(last.psnr)
+    assert latest_epoch(out) == last.epoch and np.isfinite(last.psnr)
     assert main(["fit", "--resume", str(out), "--no-progress"]) == 0  # already spent: nothing more to do
-    assert fitting.read_metrics(out) == records
+    assert read_metrics(out) == records
 
 
 def test_compare_writes_summary_plot_and_side_by_side(data, tmp_path, capsys):
@@ -107,7 +116,7 @@ def test_compare_writes_summary_plot_and_side_by_side(data, tmp_path, capsys):
     for r in summary["runs"].values():
         assert r["final"]["train_s"] >= 0.03 * 60 or not r["stopped_by_budget"]
         assert r["rays_per_s"] > 0 and r["samples_per_s"] > 0 and r["peak_memory_gib"] > 0.05
-        assert fitting.latest_epoch(r["run_dir"]) >= 1  # normal run folders
+        assert latest_epoch(r["run_dir"]) >= 1  # normal run folders
     assert nerf["at_epochs"]["3"] is None
     text = (out / "summary.md").read_text()
     assert "equal time" in text and "| nerf |" in text and "| grid |" in text

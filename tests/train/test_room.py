@@ -13,6 +13,8 @@ from radiance.cli import main
 from radiance.data import load_dataset
 from scenes import SCENES, room
 
+pytestmark = pytest.mark.slow  # synthesizes the room with Mitsuba
+
 ARGS = ["--views", "4", "--test-views", "1", "--res", "32", "--spp", "4", "--seed", "5"]
 
 

@@ -1,0 +1,199 @@
+"""GridModel: the voxel grid (VoxelField) and how it is fitted.
+
+Where the grid goes: the scene box (world), or for a forward-facing capture the NDC box of the photos'
+views (uses_ndc); a background grid beyond the box for photos of a real place (outer_resolution). How big:
+one voxel per pixel footprint unless the config says (auto_grid_res). While fitting: the grid grows from
+grid_res_start to grid_res in geometric steps (resolution_schedule), the occupancy grid is refreshed every
+occupancy_every steps after occupancy_start epochs, the box-entropy term is switched on after entropy_start
+of the run, and TV, distortion and entropy terms join the colour loss.
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+
+from radiance import frame
+from radiance.config import AUTO_DISTORTION, AUTO_ENTROPY, AUTO_GRID_RES_MAX, AUTO_START_FRACTION, RunConfig
+from radiance.errors import InputError
+from radiance.field.grid import MLP_KEY, VoxelField
+from radiance.train.model import Steps, decay_scale
+from radiance.train.scene import Scene, scene_box
+
+GRID_KEYS = ("density", "features", "outer_density", "outer_features")
+
+
+def outer_resolution(cfg: RunConfig, scene: Scene) -> int:
+    """Cells per axis of the background grid: cfg.field.outer_res, or for -1 (auto) 64 when the scene has
+    no known background colour (photos of a real place) and 0 when it has one (synth renders)."""
+    if cfg.field.outer_res >= 0:
+        return cfg.field.outer_res
+    return 0 if scene.background is not None else 64
+
+
+def uses_ndc(cfg: RunConfig, scene: Scene) -> bool:
+    """Whether the voxel grid lives in normalized device coordinates: cfg.field.ndc "on" or "off", or for
+    "auto" when the capture is forward-facing (scene.frame) and has near/far bounds. InputError for "on"
+    without bounds or an unknown value."""
+    choice = cfg.field.ndc
+    if choice not in ("auto", "on", "off"):
+        raise InputError(f"unknown ndc setting {choice!r}; use auto, on or off")
+    if choice == "on" and scene.bounds is None:
+        raise InputError(f"{scene.root}: --ndc on needs near/far bounds (poses_bounds.npy, a COLMAP model or "
+                         "a synth dataset); use --ndc off")
+    if choice == "auto":
+        return scene.frame is not None and scene.frame.forward_facing and scene.bounds is not None
+    return choice == "on"
+
+
+def grid_box(cfg: RunConfig, scene: Scene):
+    """(box_min (3,), box_max (3,), NdcSpace or None) of the voxel grid: the scene box (world), or for an NDC
+    grid (uses_ndc) the NDC box of the photos' views."""
+    if not uses_ndc(cfg, scene):
+        return (*scene_box(scene), None)
+    space = frame.ndc_space(scene.cameras, scene.bounds)
+    box = frame.ndc_box(space, scene.cameras)
+    return box[0], box[1], space
+
+
+def auto_grid_res(scene: Scene, box_min, box_max, space) -> int:
+    """Voxels along the grid box's longest side so that one voxel spans one pixel footprint at the object
+    (the median camera distance to the box centre over fx; for an NDC box, 2 / width: a pixel's NDC size),
+    at most AUTO_GRID_RES_MAX and at least 16. Finer voxels than pixels only add unconstrained cells."""
+    extent = float(np.max(np.asarray(box_max) - np.asarray(box_min)))
+    if space is not None:
+        footprint = 2.0 / float(np.median([c.width for c in scene.cameras]))
+    else:
+        centre = 0.5 * (np.asarray(box_min) + np.asarray(box_max))
+        footprint = float(np.median([np.linalg.norm(c.center - centre) / c.fx for c in scene.cameras]))
+    return int(np.clip(round(extent / footprint), 16, AUTO_GRID_RES_MAX))
+
+
+def resolution_schedule(cfg: RunConfig, steps_per_epoch: int) -> dict[int, int]:
+    """Step -> grid resolution to switch to: geometric steps from grid_res_start to grid_res."""
+    f = cfg.field
+    start = min(f.grid_res_start, f.grid_res)
+    events = sorted(cfg.fit.upsample_epochs) if start < f.grid_res else []
+    out = {}
+    for i, epoch in enumerate(events, start=1):
+        res = round(start * (f.grid_res / start) ** (i / len(events)))
+        out[max(1, round(epoch * steps_per_epoch))] = res
+    return out
+
+
+class GridModel:
+    """A VoxelField and its training rules (see the module docstring)."""
+
+    def __init__(self, cfg: RunConfig, field: VoxelField):
+        self.cfg = cfg
+        self.field = field
+
+    @staticmethod
+    def resolve_config(cfg: RunConfig, scene: Scene) -> RunConfig:
+        """cfg with its automatic settings replaced by numbers for this scene, so the saved config repeats
+        the run: grid resolutions 0 (auto_grid_res; the start AUTO_START_FRACTION of the end), distortion and
+        entropy weights -1 (AUTO_DISTORTION and AUTO_ENTROPY with a background grid, else 0)."""
+        f, fc = cfg.field, cfg.fit
+        if f.grid_res and f.grid_res_start and fc.distortion_weight >= 0 and fc.entropy_weight >= 0:
+            return cfg
+        if fc.distortion_weight < 0 or fc.entropy_weight < 0:
+            background = not uses_ndc(cfg, scene) and outer_resolution(cfg, scene) > 0
+            if fc.distortion_weight < 0:
+                fc = replace(fc, distortion_weight=AUTO_DISTORTION if background else 0.0)
+            if fc.entropy_weight < 0:
+                fc = replace(fc, entropy_weight=AUTO_ENTROPY if background else 0.0)
+        res = f.grid_res or auto_grid_res(scene, *grid_box(cfg, scene))
+        start = f.grid_res_start or max(8, round(AUTO_START_FRACTION * res))
+        return replace(cfg, field=replace(f, grid_res=res, grid_res_start=start), fit=fc)
+
+    @classmethod
+    def build(cls, cfg: RunConfig, scene: Scene) -> GridModel:
+        """The grid over the scene box, or for a grid in normalized device coordinates (uses_ndc) over the
+        NDC box of the photos' views, with no background grid."""
+        cfg = cls.resolve_config(cfg, scene)
+        box_min, box_max, space = grid_box(cfg, scene)
+        near = 0.5 * float(np.min(scene.bounds[:, 0])) if scene.bounds is not None else 0.0
+        outer_res = outer_resolution(cfg, scene)
+        if space is not None:
+            if cfg.field.outer_res > 0:
+                raise InputError("--outer-res needs a world-box fit: an NDC grid already reaches infinity "
+                                 "(or --ndc off)")
+            outer_res = 0
+        return cls._over(cfg, box_min, box_max, space, near, outer_res)
+
+    @classmethod
+    def from_geometry(cls, cfg: RunConfig, geometry: dict[str, np.ndarray]) -> GridModel:
+        """The grid that geometry() described."""
+        space = None
+        if "ndc.ref_from_world" in geometry:
+            space = frame.NdcSpace(np.asarray(geometry["ndc.ref_from_world"], np.float64),
+                                   float(geometry["ndc.near"]), tuple(float(s) for s in geometry["ndc.scale"]))
+        return cls._over(cfg, geometry["box_min"], geometry["box_max"], space, float(geometry["outer_near"]),
+                         int(geometry["outer_res"]))
+
+    @classmethod
+    def _over(cls, cfg: RunConfig, box_min, box_max, space, outer_near: float, outer_res: int) -> GridModel:
+        fc = cfg.fit
+        field = VoxelField(replace(cfg.field, outer_res=outer_res), box_min, box_max, seed=fc.seed,
+                           step_ratio=fc.step_ratio, weight_threshold=fc.weight_threshold,
+                           distortion_weight=fc.distortion_weight, outer_near=outer_near, ndc=space)
+        return cls(cfg, field)
+
+    def geometry(self) -> dict[str, np.ndarray]:
+        """Box corners (world, or NDC), the background grid's cells per axis and near distance (world), and
+        the NDC space (reference pose, near plane, scale) when there is one."""
+        f = self.field
+        out = {"box_min": f.box_min, "box_max": f.box_max, "outer_res": np.array(f.cfg.outer_res),
+               "outer_near": np.array(f.outer_near)}
+        if f.ndc is not None:
+            out.update({"ndc.ref_from_world": np.asarray(f.ndc.ref_from_world, np.float64),
+                        "ndc.near": np.array(f.ndc.near), "ndc.scale": np.array(f.ndc.scale, np.float64)})
+        return out
+
+    @property
+    def base_lr(self) -> float:
+        return self.cfg.fit.lr_mlp
+
+    def learning_rates(self, progress: float) -> dict[str, float]:
+        """cfg.fit.lr_grid for the grids and lr_mlp for the decoder, both decayed (decay_scale)."""
+        scale = decay_scale(self.cfg.fit, progress)
+        keys = GRID_KEYS if self.field.outer else GRID_KEYS[:2]
+        rates = {key: self.cfg.fit.lr_grid * scale for key in keys}
+        rates[MLP_KEY] = self.base_lr * scale
+        return rates
+
+    def total_loss(self, loss, out, params, colour_error):
+        """Plus the distortion, box-entropy and TV terms, each where its weight (and output) is on."""
+        fc = self.cfg.fit
+        if fc.distortion_weight > 0 and out.distortion is not None:
+            loss = loss + fc.distortion_weight * out.distortion
+        if out.entropy is not None:
+            loss = loss + fc.entropy_weight * out.entropy
+        if fc.tv_weight > 0:
+            loss = loss + fc.tv_weight * self.field.tv_loss(params)
+        return loss
+
+    def before_step(self, opt, step: int, steps: Steps) -> None:
+        """Grow the grid where resolution_schedule says (Adam's moments of the resized grids restart) and
+        switch the entropy term on from entropy_start of the run."""
+        res = resolution_schedule(self.cfg, steps.per_epoch).get(step)
+        if res is not None and res != self.field.res:
+            for key, value in self.field.upsampled(opt, res).items():
+                opt[key] = value
+        fc = self.cfg.fit
+        self.field.entropy_on = fc.entropy_weight > 0 and step >= fc.entropy_start * steps.total
+
+    def after_step(self, opt, step: int, steps: Steps) -> None:
+        """Refresh the occupancy grid every occupancy_every steps from occupancy_start epochs on."""
+        fc = self.cfg.fit
+        if step >= fc.occupancy_start * steps.per_epoch and step % fc.occupancy_every == 0:
+            self.field.update_occupancy(opt, fc.occupancy_threshold)
+
+    @property
+    def grid_res(self) -> int:
+        return self.field.res
+
+    @property
+    def label(self) -> str:
+        return f"grid {self.field.res}"

@@ -1,0 +1,117 @@
+"""The optimizer adapter: Dr.Jit's private Adam state layout pinned, moments round trip, learning rates."""
+
+from __future__ import annotations
+
+import math
+
+import drjit as dr
+import mitsuba as mi
+import numpy as np
+import pytest
+from drjit.opt import Adam
+
+from radiance.config import RunConfig
+from radiance.field.grid import MLP_KEY
+from radiance.field.nerf import COARSE_KEY, FINE_KEY
+from radiance.train.grid_model import resolution_schedule
+from radiance.train.model import Steps
+from radiance.train.optim import (Moments, adam_moments, load_moments, make_optimizer, moment_arrays,
+                                  set_adam_moments, set_learning_rates)
+from radiance.train.registry import model_from_geometry
+
+GRAD = np.array([0.5, -2.0, 4.0], dtype=np.float32)
+
+
+def adam_step(opt: Adam, key: str = "x") -> None:
+    """One Adam step with the gradient GRAD on parameter ``key`` (loss = sum(x * GRAD))."""
+    x = opt[key]
+    dr.backward(dr.sum(x * mi.Float(GRAD)))
+    opt.step()
+
+
+def test_adam_state_layout_is_the_one_the_adapter_reads():
+    # Dr.Jit 1.5 keeps (value, promoted, lr, (t, m, v, v_max)); after one step from zero moments with
+    # beta_1 = 0.9, beta_2 = 0.999: t = 1, m = 0.1 g, v = 0.001 g^2.
+    opt = Adam(lr=0.1)
+    opt["x"] = mi.Float(1.0, 2.0, 3.0)
+    adam_step(opt)
+    value, promoted, lr, extra = opt.state["x"]
+    assert promoted is False and lr is None and len(extra) == 4 and extra[3] is None
+    got = adam_moments(opt, "x")
+    assert got.t == 1
+    np.testing.assert_allclose(got.m, 0.1 * GRAD, rtol=1e-6)
+    np.testing.assert_allclose(got.v, 0.001 * GRAD ** 2, rtol=1e-4)  # float32: 1 - 0.999 keeps 4 digits
+
+
+def test_written_moments_drive_the_next_step():
+    # From t = 4, m, v set by hand, Adam's next update is lr * m_hat / sqrt(v_hat) (epsilon 1e-8, tiny):
+    # m' = 0.9 m + 0.1 g, v' = 0.999 v + 0.001 g^2, hats divided by 1 - beta^5.
+    m0, v0 = np.array([0.2, 0.1, -0.3], np.float32), np.array([0.04, 0.5, 0.09], np.float32)
+    opt = Adam(lr=0.1)
+    opt["x"] = mi.Float(1.0, 2.0, 3.0)
+    set_adam_moments(opt, "x", Moments(4, m0, v0))
+    assert adam_moments(opt, "x").t == 4
+    adam_step(opt)
+    m1, v1 = 0.9 * m0 + 0.1 * GRAD, 0.999 * v0 + 0.001 * GRAD ** 2
+    step = 0.1 * (m1 / (1 - 0.9 ** 5)) / np.sqrt(v1 / (1 - 0.999 ** 5))
+    np.testing.assert_allclose(np.asarray(opt["x"]), np.array([1.0, 2.0, 3.0]) - step, rtol=1e-5)
+    assert adam_moments(opt, "x").t == 5
+
+
+def test_moments_round_trip_through_checkpoint_arrays():
+    opt = Adam(lr=0.05)
+    opt["x"] = mi.Float(1.0, 2.0, 3.0)
+    for _ in range(3):
+        adam_step(opt)
+    arrays = moment_arrays(opt)
+    assert set(arrays) == {"opt.x.m", "opt.x.v", "opt.x.t"} and arrays["opt.x.t"].dtype == np.uint32
+    copy = Adam(lr=0.05)
+    copy["x"] = opt["x"]
+    load_moments(copy, arrays)
+    adam_step(opt)
+    adam_step(copy)
+    np.testing.assert_array_equal(np.asarray(copy["x"]), np.asarray(opt["x"]))
+    with pytest.raises(ValueError, match="opt.x.m"):
+        load_moments(copy, {**arrays, "opt.x.m": np.zeros(5, np.float32)})
+
+
+def tiny_grid(outer_res: int = 0):
+    cfg = RunConfig.tiny()
+    geometry = {"box_min": np.full(3, -1.0), "box_max": np.ones(3), "outer_res": np.array(outer_res),
+                "outer_near": np.array(0.5)}
+    return model_from_geometry(cfg, geometry)
+
+
+def test_learning_rates_decay_per_parameter_and_extras_take_ten_times_the_base():
+    model = tiny_grid(outer_res=4)
+    opt = make_optimizer(model, model.field.initial_params(), "learned")
+    fc = model.cfg.fit
+    set_learning_rates(opt, model, 0.5)
+    scale = fc.lr_decay ** 0.5
+    for key in ("density", "features", "outer_density", "outer_features"):
+        assert opt.learning_rate(key) == pytest.approx(fc.lr_grid * scale)
+    assert opt.learning_rate(MLP_KEY) == pytest.approx(fc.lr_mlp * scale)
+    assert opt.learning_rate("background") == pytest.approx(10 * fc.lr_mlp * scale)
+    set_learning_rates(opt, model, 3.0)  # past the end: the final rate
+    assert opt.learning_rate(MLP_KEY) == pytest.approx(fc.lr_mlp * fc.lr_decay)
+
+    cfg = RunConfig.tiny("nerf")
+    nerf = model_from_geometry(cfg, {"box_min": np.full(3, -1.0), "box_max": np.ones(3)})
+    assert nerf.learning_rates(1.0) == {COARSE_KEY: pytest.approx(cfg.nerf.lr * cfg.fit.lr_decay),
+                                        FINE_KEY: pytest.approx(cfg.nerf.lr * cfg.fit.lr_decay)}
+
+
+def test_grid_grows_on_schedule_and_switches_entropy_on_late():
+    cfg = RunConfig.tiny()
+    cfg.field.grid_res, cfg.field.grid_res_start, cfg.fit.upsample_epochs = 64, 16, (1.0, 2.0)
+    assert resolution_schedule(cfg, 10) == {10: 32, 20: 64}  # geometric: 16 -> 32 -> 64
+    model = tiny_grid()
+    model.cfg.fit.entropy_weight, model.cfg.fit.entropy_start = 0.01, 0.25
+    opt = make_optimizer(model, model.field.initial_params(), (1.0, 1.0, 1.0))
+    steps = Steps(per_epoch=4, total=8)
+    model.before_step(opt, 1, steps)
+    assert not model.field.entropy_on and model.field.res == 16
+    model.before_step(opt, 8, steps)  # the tiny preset grows at epoch 2.0: step 8, to grid_res 32
+    assert model.field.entropy_on and model.field.res == 32
+    assert tuple(opt["density"].shape[:3]) == model.field.shape
+    assert math.isclose(model.learning_rates(0.0)["density"], model.cfg.fit.lr_grid)
