@@ -53,11 +53,12 @@ def box_floaters(run: Path):
 
     from radiance import backend
     backend.use_variant("cpu")
-    from radiance import fit as fitting
-    from radiance.render import camera_rays, render_image
+    from radiance.train.checkpoint import latest_epoch
+    from radiance.train.run import load_run, restore_run
+    from radiance.render.image import camera_rays, render_image
 
-    cfg, ds = fitting.load_run(run)
-    field, _, background = fitting.restore_run(run, cfg, ds, fitting.latest_epoch(run))
+    cfg, ds = load_run(run)
+    field, _, background = restore_run(run, cfg, ds, latest_epoch(run))
     field.outer = False  # the box alone: march() instead of march_unbounded()
     lo, hi = field.box_min, field.box_max
     covered = []

@@ -24,8 +24,9 @@ LOCK_NAME = ".radiance.lock"
 
 def os_error(exc: OSError, path: Path | str) -> InputError:
     """The one-line InputError for an OSError met while writing ``path``: a full disk, a read-only or
-    forbidden folder, or the system's own words for anything else."""
-    if exc.errno in (errno.ENOSPC, errno.EDQUOT):
+    forbidden folder, or the system's own words for anything else (libraries that re-raise a full disk
+    without its errno, such as OpenEXR, keep the system's words for it)."""
+    if exc.errno in (errno.ENOSPC, errno.EDQUOT) or os.strerror(errno.ENOSPC) in str(exc):
         return InputError(f"the disk is full: could not write {path}; free some space and run again")
     if exc.errno in (errno.EACCES, errno.EPERM, errno.EROFS):
         return InputError(f"cannot write {path} ({exc.strerror}); choose another --out or fix its permissions")

@@ -32,6 +32,7 @@ import numpy as np
 from scipy.ndimage import maximum_filter
 
 from radiance.config import FieldConfig
+from radiance.field.encoding import positional_encoding
 from radiance.field.mlp import MLP
 from radiance.field.volume import (RayOutput, binary_entropy, composite_weights, distortion, march, march_unbounded,
                              ndc_rays, ray_sum, sigmoid, softplus, world_t)
@@ -44,16 +45,6 @@ def grid_shape(box_min, box_max, res: int) -> tuple[int, int, int]:
     extent = np.asarray(box_max, dtype=np.float64) - np.asarray(box_min, dtype=np.float64)
     dims = np.maximum(np.round(extent / extent.max() * res), 2).astype(int)
     return int(dims[2]), int(dims[1]), int(dims[0])
-
-
-def encode_direction(d: mi.Array3f, freqs: int) -> list[mi.Float]:
-    """NeRF positional encoding of unit directions: [d, sin(2^k d), cos(2^k d)] for k < freqs."""
-    out = [d.x, d.y, d.z]
-    for k in range(freqs):
-        s = 2.0 ** k
-        for c in (d.x, d.y, d.z):
-            out += [dr.sin(s * c), dr.cos(s * c)]
-    return out
 
 
 def resample(tensor: mi.TensorXf, shape: tuple[int, int, int]) -> mi.TensorXf:
@@ -84,7 +75,7 @@ class VoxelField:
         self.step_ratio = step_ratio  # march step, in voxels of the current grid
         self.weight_threshold = weight_threshold  # samples below it skip the colour MLP
         self.distortion_weight = distortion_weight  # > 0: render() also returns the distortion loss
-        self.entropy_on = False  # True (set by the fit): render() also returns the box opacity's entropy
+        self.entropy_on = False  # True (GridModel's schedule): render() also returns the box opacity's entropy
         self.box_min = np.asarray(box_min, dtype=np.float64)
         self.box_max = np.asarray(box_max, dtype=np.float64)
         extent = float((self.box_max - self.box_min).max())
@@ -190,7 +181,8 @@ class VoxelField:
             inner = self.feature_tex.eval(self.unit(p), ~outer)
             far = self.outer_feature_tex.eval(self.outer_unit(p), outer)
             feats = [dr.select(outer, b, a) for a, b in zip(inner, far)]
-        out = self.mlp(self.mlp_weights, [*feats, *encode_direction(d, self.cfg.view_freqs)])
+        view = positional_encoding([d.x, d.y, d.z], self.cfg.view_freqs, interleaved=True)
+        out = self.mlp(self.mlp_weights, [*feats, *view])
         return sigmoid(mi.Array3f(out[0], out[1], out[2]))
 
     # ------------------------------------------------------------ occupancy

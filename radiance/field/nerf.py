@@ -26,6 +26,7 @@ import mitsuba as mi
 import numpy as np
 
 from radiance.config import NerfConfig
+from radiance.field.encoding import positional_encoding
 from radiance.field.nerf_net import NerfNet
 from radiance.field.volume import RayOutput, ray_box, ray_sum, sigmoid, sum_before
 
@@ -38,19 +39,6 @@ class NerfOutput(RayOutput):
     """RayOutput of the fine network plus the coarse network's colour (Array3f (n_rays,)) for its loss."""
 
     coarse_rgb: mi.Array3f | None = None
-
-
-def positional_encoding(x: list[mi.Float], freqs: int) -> list[mi.Float]:
-    """[x, sin(2^0 x), cos(2^0 x), ..., sin(2^(freqs-1) x), cos(2^(freqs-1) x)], each a group of len(x).
-
-    x: C Floats of width N. Returns C * (1 + 2 freqs) Floats, in the reference code's order.
-    """
-    out = list(x)
-    for k in range(freqs):
-        s = 2.0 ** k
-        scaled = [s * c for c in x]
-        out += [dr.sin(c) for c in scaled] + [dr.cos(c) for c in scaled]
-    return out
 
 
 # ---------------------------------------------------------------- sampling (pure Dr.Jit)
