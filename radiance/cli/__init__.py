@@ -13,7 +13,7 @@ import sys
 import traceback
 
 from radiance import log as logs
-from radiance.cli import commands, workflows
+from radiance.cli import commands, export, workflows
 from radiance.cli.flags import Parser, UsageError, fit_config
 from radiance.errors import InputError, Interrupted, StageError
 
@@ -23,7 +23,8 @@ COMMANDS = {"info": (commands.add_info, commands.cmd_info), "synth": (commands.a
             "poses": (commands.add_poses, commands.cmd_poses), "fit": (commands.add_fit, commands.cmd_fit),
             "render": (commands.add_render, commands.cmd_render), "demo": (workflows.add_demo, workflows.cmd_demo),
             "report": (commands.add_report, commands.cmd_report), "run": (workflows.add_run, workflows.cmd_run),
-            "compare": (workflows.add_compare, workflows.cmd_compare)}
+            "compare": (workflows.add_compare, workflows.cmd_compare),
+            "export": (export.add_export, export.cmd_export)}
 DEBUG_HELP = "print the traceback of an error instead of its one-line message, and debug messages"
 
 
