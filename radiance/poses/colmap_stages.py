@@ -17,6 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from radiance.files import write_text
+from radiance.poses import bridge as bridging
 from radiance.poses.matching import is_sequence, sequence_evidence
 
 
@@ -36,8 +37,8 @@ def features(a: dict) -> dict:
     return {}
 
 
-def database_evidence(database: str, names: list[str], min_inliers: int, window: int) -> tuple[float, float]:
-    """``sequence_evidence`` of the verified pairs in a COLMAP database (photos in ``names`` order)."""
+def verified_inliers(database: str, names: list[str]) -> dict[tuple[int, int], int]:
+    """(i, j), i < j (positions in ``names``) -> verified inliers of every pair in a COLMAP database."""
     import pycolmap
 
     db = pycolmap.Database.open(database)
@@ -50,7 +51,7 @@ def database_evidence(database: str, names: list[str], min_inliers: int, window:
             inliers[(i, j)] = int(k)
     finally:
         db.close()
-    return sequence_evidence(len(names), inliers, min_inliers, window)
+    return inliers
 
 
 def clear_matches(database: str) -> None:
@@ -80,7 +81,8 @@ def match(a: dict) -> dict:
         pairing.quadratic_overlap = False
         pycolmap.match_sequential(a["database"], matching_options=matching, pairing_options=pairing)
         if used == "auto":
-            consecutive, neighbour = database_evidence(a["database"], a["names"], a["min_inliers"], a["overlap"])
+            consecutive, neighbour = sequence_evidence(len(a["names"]), verified_inliers(a["database"], a["names"]),
+                                                       a["min_inliers"], a["overlap"])
             used = "sequential" if is_sequence(consecutive, neighbour) else "exhaustive"
             print(f"RADIANCE consecutive photos matched: {consecutive:.0%}, best match the next or previous "
                   f"photo: {neighbour:.0%} -> {used}", file=sys.stderr, flush=True)
@@ -89,8 +91,11 @@ def match(a: dict) -> dict:
             clear_matches(a["database"])
             matching.guided_matching = True
         pycolmap.match_exhaustive(a["database"], matching_options=matching)
-    consecutive, neighbour = database_evidence(a["database"], a["names"], a["min_inliers"], a["overlap"])
-    return {"matcher": used, "sequence_fraction": consecutive, "neighbour_fraction": neighbour}
+    inliers = verified_inliers(a["database"], a["names"])
+    consecutive, neighbour = sequence_evidence(len(a["names"]), inliers, a["min_inliers"], a["overlap"])
+    breaks = bridging.chain_breaks(len(a["names"]), inliers, a["min_inliers"]) if used == "sequential" else []
+    return {"matcher": used, "sequence_fraction": consecutive, "neighbour_fraction": neighbour,
+            "breaks": [a["names"][b] for b in breaks]}
 
 
 def mapping(a: dict) -> dict:
@@ -127,7 +132,7 @@ def drop_unreliable(rec, error_ratio: float) -> list[str]:
     Measured: a misplaced view (50-58 degrees off the truth, in a rendered orbit at 640 px) kept 0.13x
     the median image's observations at 5.5x the median image's reprojection error; correctly placed
     views of the beer walk and the renders stay within 1.7x the error (some at 0.2x the observations).
-    So: dropped when the median error is over ``error_ratio`` (3, sfm.UNRELIABLE_ERROR_RATIO) x the
+    So: dropped when the median error is over ``error_ratio`` (3, stage_chain.UNRELIABLE_ERROR_RATIO) x the
     typical one AND it keeps under half the typical observations.
     """
     stats = {}
@@ -147,6 +152,112 @@ def drop_unreliable(rec, error_ratio: float) -> list[str]:
     return sorted(names)
 
 
+def bridge(a: dict) -> dict:
+    """Bridge the gaps the sequential pass left (see ``radiance.poses.bridge``) in a copy of the database.
+
+    a: database, names, models (the first mapping's model folders, largest first), min_inliers, near,
+    out_database. The copy gets every seam photo matched with every other photo and every pair that
+    reaches across a seam matched again (with its two-view rotation); the pairs the first
+    mapping's poses do not vouch for are deleted from it. Returns the seams (photo names, turn, pairs)
+    and the pair counts."""
+    import pycolmap
+
+    names, n = a["names"], len(a["names"])
+    copy_database(a["database"], a["out_database"])
+    inliers = verified_inliers(a["out_database"], names)
+    model_of, rotations = first_poses(a["models"], names)
+    segs = bridging.segments(n, bridging.chain_breaks(n, inliers, a["min_inliers"]), model_of)
+    pairs = bridging.bridge_pairs(n, segs, {p for p, k in inliers.items() if k > 0}, a["near"])
+    ids = image_ids(a["out_database"])
+    forget_pairs(a["out_database"], [(names[i], names[j]) for i, j in pairs], ids)  # COLMAP skips matched pairs
+    pairs_file = Path(a["out_database"]).with_name("bridge_pairs.txt")
+    write_text(pairs_file, "".join(f"{names[i]} {names[j]}\n" for i, j in pairs))
+    matching = pycolmap.FeatureMatchingOptions()
+    matching.num_threads = a["num_threads"]
+    pairing = pycolmap.ImportedPairingOptions()
+    pairing.match_list_path = str(pairs_file)
+    verification = pycolmap.TwoViewGeometryOptions()
+    verification.compute_relative_pose = True  # cam2_from_cam1: what each pair is judged by
+    pycolmap.match_image_pairs(a["out_database"], matching_options=matching, pairing_options=pairing,
+                               verification_options=verification)
+    found = read_pair_rotations(a["out_database"], names, pairs, ids)
+    keep, seams = bridging.judge_pairs(segs, rotations, found, a["near"])
+    forget_pairs(a["out_database"], [(names[i], names[j]) for i, j in found if (i, j) not in keep], ids)
+    return {"seams": [[names[m.a], names[m.b], m.turn_deg, m.pairs] for m in seams], "matched": len(pairs),
+            "verified": sum(k >= a["min_inliers"] for k, _ in found.values()), "kept": len(keep)}
+
+
+def copy_database(src: str, dst: str) -> None:
+    """A consistent copy of the SQLite database ``src`` (its write-ahead log included) at ``dst``."""
+    import sqlite3
+    from contextlib import closing
+
+    Path(dst).unlink(missing_ok=True)
+    with closing(sqlite3.connect(src)) as source, closing(sqlite3.connect(dst)) as target:
+        source.backup(target)
+
+
+def first_poses(model_dirs: list[str], names: list[str]) -> tuple[list[int | None], dict[int, np.ndarray]]:
+    """Per photo (``names`` order) the index of the largest model placing it (None: none does), and
+    photo -> (3, 3) cam_from_world rotation in that model's frame."""
+    import pycolmap
+
+    model_of: list[int | None] = [None] * len(names)
+    rotations = {}
+    index = {name: i for i, name in enumerate(names)}
+    for k, d in enumerate(model_dirs):
+        for im in pycolmap.Reconstruction(d).images.values():
+            i = index.get(im.name)
+            if im.has_pose and i is not None and model_of[i] is None:
+                model_of[i] = k
+                rotations[i] = np.asarray(im.cam_from_world().rotation.matrix())
+    return model_of, rotations
+
+
+def read_pair_rotations(database: str, names: list[str], pairs: list[tuple[int, int]],
+                        ids: dict[str, int]) -> dict[tuple[int, int], tuple[int, np.ndarray | None]]:
+    """(i, j) -> (verified inliers, cam_j_from_cam_i (3, 3) or None) of ``pairs`` in the database."""
+    import pycolmap
+
+    db = pycolmap.Database.open(database)
+    out = {}
+    try:
+        for i, j in pairs:
+            a, b = ids[names[i]], ids[names[j]]
+            if not db.exists_two_view_geometry(a, b):
+                continue
+            g = db.read_two_view_geometry(a, b)  # given in the order asked for (a -> b)
+            rel = g.cam2_from_cam1
+            out[(i, j)] = (len(g.inlier_matches), None if rel is None else np.asarray(rel.rotation.matrix()))
+    finally:
+        db.close()
+    return out
+
+
+def image_ids(database: str) -> dict[str, int]:
+    """Photo name -> COLMAP image id in the database."""
+    import pycolmap
+
+    db = pycolmap.Database.open(database)
+    try:
+        return {im.name: im.image_id for im in db.read_all_images()}
+    finally:
+        db.close()
+
+
+def forget_pairs(database: str, pairs: list[tuple[str, str]], ids: dict[str, int]) -> None:
+    """Delete the matches and verified geometry of ``pairs`` (photo names) from the database."""
+    import pycolmap
+
+    db = pycolmap.Database.open(database)
+    try:
+        for a, b in pairs:
+            db.delete_matches(ids[a], ids[b])
+            db.delete_two_view_geometry(ids[a], ids[b])
+    finally:
+        db.close()
+
+
 def undistort(a: dict) -> dict:
     """Undistort the model ``a["model"]`` to PINHOLE: ``a["out"]``/images and ``a["out"]``/sparse."""
     import pycolmap
@@ -155,7 +266,7 @@ def undistort(a: dict) -> dict:
     return {}
 
 
-STAGES = {"features": features, "match": match, "map": mapping, "undistort": undistort}
+STAGES = {"features": features, "match": match, "map": mapping, "bridge": bridge, "undistort": undistort}
 
 
 def main(argv: list[str]) -> int:

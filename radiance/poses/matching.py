@@ -11,8 +11,9 @@ quadratic jumps; if at least 80% of consecutive photos then match each other, an
 photos the best match is the next or previous photo (``sequence_evidence``: photos that all overlap, views
 inside a room, pass the first test in any order), the set is a sequence and that is all, else (an
 unordered photo set) guided exhaustive matching is added (``PosesOptions.guided``). Loop detection would
-need a vocabulary-tree file that is not available offline. A finished model whose consecutive photos turn
-more than 60 degrees, in a set that behaves like a sequence, gets a warning (``folds``).
+need a vocabulary-tree file that is not available offline; where the walk has a gap, ``bridge`` finds the
+loops instead. A finished model whose consecutive photos turn more than 60 degrees (or, across a gap,
+other than the matches across it say), in a set that behaves like a sequence, gets a warning (``folds``).
 """
 
 from __future__ import annotations
@@ -24,6 +25,9 @@ SEQUENCE_FRACTION = 0.8  # this share of consecutive photos matching each other 
 NEIGHBOUR_FRACTION = 0.5  # ... and this share best matching the next or previous one: a sequence
 MIN_INLIERS = 15  # verified inliers for two photos to count as matching each other
 FOLD_DEG = 60.0  # consecutive frames of a walk or a video never turn this much
+# A gap may turn more, by as much as the pairs matched across it say: a turn this far from it is a fold
+# (beer without 0030-0036, at 360x640: the pairs say 74.5 deg, the bridged model 76.2, a fold 101).
+GAP_TOL_DEG = 15.0
 
 
 def sequence_evidence(n: int, inliers: dict[tuple[int, int], int], min_inliers: int,
@@ -52,7 +56,16 @@ def is_sequence(consecutive: float, neighbour: float) -> bool:
     return consecutive >= SEQUENCE_FRACTION and neighbour >= NEIGHBOUR_FRACTION
 
 
-def folds(names: tuple[str, ...], jumps_deg: np.ndarray) -> list[tuple[str, str, float]]:
-    """(photo, next photo, degrees) for every turn above FOLD_DEG between consecutive ``names``;
-    jumps_deg: (N-1,) degrees between photo i and i+1."""
-    return [(names[i], names[i + 1], float(d)) for i, d in enumerate(jumps_deg) if d > FOLD_DEG]
+def folds(names: tuple[str, ...], jumps_deg: np.ndarray,
+          gaps: dict[tuple[str, str], float | None] | None = None) -> list[tuple[str, str, float]]:
+    """(photo, next photo, degrees) for every turn between consecutive ``names`` above FOLD_DEG, or, across
+    a gap (``gaps``: (photo, next photo) -> the turn the pairs matched across it support, None when none
+    agree), more than GAP_TOL_DEG from what those pairs support; jumps_deg: (N-1,) degrees, photo i to i+1."""
+    gaps = gaps or {}
+    out = []
+    for i, d in enumerate(jumps_deg):
+        pair = (names[i], names[i + 1])
+        supported = gaps.get(pair)
+        if (d > FOLD_DEG and supported is None) or (supported is not None and abs(d - supported) > GAP_TOL_DEG):
+            out.append((*pair, float(d)))
+    return out

@@ -16,6 +16,7 @@ from radiance.files import atomic_path
 from radiance.poses.progress import StageBar
 
 IMAGE_EXTS = {".jpg", ".jpeg", ".png"}  # what Pillow and COLMAP both read; other files are ignored
+VIDEO_EXTS = {".mp4", ".mov", ".m4v", ".avi", ".mkv", ".webm"}  # taken instead of a folder (poses.video)
 FORMATS = ("JPEG", "MPO", "PNG")  # what the file holds, whatever its name says (MPO: a phone's JPEG)
 MIN_PHOTOS = 5  # below this SfM has nothing to triangulate from; refused before any work
 
@@ -33,6 +34,9 @@ class Photo:
 def list_photo_files(photos_dir) -> tuple[list[Path], list[str]]:
     """(image files sorted by name, names of ignored non-image files) in ``photos_dir``, or InputError."""
     d = Path(photos_dir)
+    if d.is_file():
+        raise InputError(f"{d} is neither a folder of photos nor a video ({', '.join(sorted(VIDEO_EXTS))}); pass "
+                         f"the folder that holds the photos, or the video")
     if not d.is_dir():
         raise InputError(f"{d} is not a folder; pass the folder that holds the photos")
     files = sorted(p for p in d.iterdir() if p.is_file() and not p.name.startswith("."))

@@ -24,13 +24,14 @@ MARKER = Path("colmap") / STAGES_FILE
 RUN_STATE = "run_state.json"  # `radiance run` records its stages in SCENE before it calls poses
 
 
-def check_scene(photos_dir: Path, scene: Path) -> bool:
+def check_scene(photos_dir: Path, scene: Path, keep: tuple[str, ...] = ()) -> bool:
     """InputError unless ``radiance poses photos_dir --out scene`` may write scene; whether the photos
-    are scene/images itself (posed in place). Creates nothing."""
+    are scene/images itself (posed in place). keep: other entries of scene that are inputs (a video
+    beside its frames). Creates nothing."""
     in_place = _check_locations(photos_dir, scene)
     check_writable(scene, "--out")
     if scene.is_dir() and not (scene / MARKER).is_file():
-        _check_unclaimed(photos_dir, scene, in_place)
+        _check_unclaimed(photos_dir, scene, in_place, set(keep))
     return in_place
 
 
@@ -51,9 +52,10 @@ def _check_locations(photos_dir: Path, scene: Path) -> bool:
     return False
 
 
-def _check_unclaimed(photos_dir: Path, scene: Path, in_place: bool) -> None:
-    """Refuse an existing SCENE that radiance poses did not mark and that holds anything but the photos."""
-    keep = {RUN_STATE, "images"} if in_place else {RUN_STATE}
+def _check_unclaimed(photos_dir: Path, scene: Path, in_place: bool, keep: set[str]) -> None:
+    """Refuse an existing SCENE that radiance poses did not mark and that holds anything but the photos
+    (and ``keep``)."""
+    keep |= {RUN_STATE, "images"} if in_place else {RUN_STATE}
     photos, out = photos_dir.resolve(), scene.resolve()
     if out in photos.parents:  # SCENE/photos beside the outputs
         keep.add(photos.relative_to(out).parts[0])

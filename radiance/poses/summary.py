@@ -13,7 +13,8 @@ FEW_PHOTOS_WARNING = 20  # fewer registered than this: a warning, NeRF-style fit
 
 def format_summary(r: PosesResult) -> str:
     """The multi-line summary ``radiance poses`` prints."""
-    lines = [f"photos found:   {r.found}" + (f" (+{len(r.ignored)} non-image files ignored)" if r.ignored else ""),
+    lines = [f"video:          {r.video.line()}"] if r.video else []
+    lines += [f"photos found:   {r.found}" + (f" (+{len(r.ignored)} non-image files ignored)" if r.ignored else ""),
              f"registered:     {len(r.names)} of {r.found - len(r.skipped)} readable ({r.matcher} matching)",
              f"3D points:      {r.n_points}, mean reprojection error {r.reproj_px:.2f} px",
              f"bounds:         near {r.bounds[:, 0].min():.3g} .. far {r.bounds[:, 1].max():.3g} (world units)",
@@ -31,10 +32,16 @@ def format_summary(r: PosesResult) -> str:
                      "poses_bounds.npy and transforms.json leave them out")
     for k, others in enumerate(r.other_models):
         lines.append(f"separate model {k + 1} (left out: only the largest model is kept): " + ", ".join(others))
+    for a, b, turn, k in r.gaps:
+        lines.append(f"gap:            {a} -> {b} " + (f"bridged: {k} pairs matched across it agree on a "
+                                                         f"{turn:.0f} deg turn" if turn is not None else
+                                                         "not bridged: no matches across it agree"))
+    gaps = {(a, b): turn for a, b, turn, _ in r.gaps}
     for a, b, d in (r.folds() if r.is_sequence else []):  # unordered sets may turn anywhere
-        lines.append(f"warning: {a} -> {b} turns {d:.0f} deg, but consecutive frames overlap: the model is "
-                     f"probably folded (a symmetric scene)" + ("" if r.matcher == "sequential" else
-                                                               "; try --matcher sequential"))
+        why = (f"across a gap the matches put at {gaps[(a, b)]:.0f} deg" if gaps.get((a, b)) is not None
+               else "but consecutive frames overlap")
+        lines.append(f"warning: {a} -> {b} turns {d:.0f} deg, {why}: the model is probably folded (a symmetric "
+                     f"scene)" + ("" if r.matcher == "sequential" else "; try --matcher sequential"))
     if len(r.names) < FEW_PHOTOS_WARNING:
         lines.append(f"warning: only {len(r.names)} photos placed; radiance fields usually need 20 or more")
     lines.append("stage times:    " + ", ".join(f"{s} {t:.1f} s" for s, t in r.stage_seconds))
