@@ -133,9 +133,9 @@ class State:
 # ---------------------------------------------------------------- the stages
 
 def poses_stage(o: RunOptions) -> Stage:
-    from radiance.poses import list_photo_files
+    from radiance.poses import input_files
 
-    photos, _ = list_photo_files(o.photos)  # InputError (one line) for a missing or empty folder
+    photos = input_files(o.photos)  # a video, or the photos (InputError for a missing or empty folder)
     outs = [o.scene / "sparse" / "0" / f for f in ("cameras.bin", "images.bin", "points3D.bin")]
     settings = as_settings({"photos": str(o.photos), "scene": str(o.scene), **asdict(o.poses)})
     return Stage("poses", settings, (o.photos, *photos),

@@ -75,7 +75,7 @@ def cmd_synth(args) -> int:
 
 def add_poses(sub):
     p = sub.add_parser("poses", help="camera poses from photos (COLMAP): an LLFF / transforms.json dataset")
-    p.add_argument("photos", help="folder of JPEG/PNG photos (never modified)")
+    p.add_argument("photos", help="folder of JPEG/PNG photos, or a video (MP4, MOV...); never modified")
     p.add_argument("--out", required=True, help="dataset folder to write (SCENE)")
     add_poses_flags(p)
     p.add_argument("--force", action="store_true", help="start over instead of reusing finished stages")

@@ -198,13 +198,16 @@ def add_poses_flags(parser: argparse.ArgumentParser, prefix: str = "") -> None:
     parser.add_argument("--no-guided", dest="guided", action="store_false", default=None,
                         help=f"{prefix}exhaustive matching without COLMAP's guided matching (faster; wide-baseline "
                              "photos of an unordered set may not register)")
+    parser.add_argument("--video-frames", type=arg_type(positive_int), metavar="N",
+                        help=f"{prefix}PHOTOS is a video: keep the sharpest frame of each of N even windows, written "
+                             f"into SCENE/frames (default {PosesOptions.video_frames})")
 
 
 def poses_options(args: argparse.Namespace, force: bool = False):
     """The PosesOptions of the poses flags given in ``args``."""
     from radiance.poses import PosesOptions
 
-    given = {k: getattr(args, k) for k in ("matcher", "max_size", "single_camera", "guided")
+    given = {k: getattr(args, k) for k in ("matcher", "max_size", "single_camera", "guided", "video_frames")
              if getattr(args, k) is not None}
     return replace(PosesOptions(), force=force, **given)
 

@@ -59,7 +59,7 @@ def cmd_demo(args) -> int:
 
 def add_run(sub):
     p = sub.add_parser("run", help="photos -> poses -> fit -> render -> report, skipping stages already up to date")
-    p.add_argument("photos", help="folder of JPEG/PNG photos (never modified)")
+    p.add_argument("photos", help="folder of JPEG/PNG photos, or a video (MP4, MOV...); never modified")
     p.add_argument("--out", required=True, help="scene folder: dataset, run_<model>/ and report.html")
     p.add_argument("--res", type=arg_type(positive_int), metavar="PX",
                    help="fit: train on images whose longest side is at most PX (a whole-number --downscale)")
