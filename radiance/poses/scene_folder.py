@@ -1,8 +1,8 @@
 """Which entries of SCENE (``radiance poses --out``) are radiance's own, and the checks, made before
 anything is written, that keep it from writing anywhere else.
 
-``radiance poses`` writes OUTPUTS and nothing else into SCENE, and replaces them only in a folder it
-marked as its own (SCENE/colmap/stages.json, written before anything else). So it refuses: an --out that
+``radiance poses`` writes OUTPUTS (and, for a video, FRAMES) and nothing else into SCENE, and replaces them
+only in a folder it marked as its own (SCENE/colmap/stages.json, written before anything else). So it refuses: an --out that
 is the photo folder or inside it; photos inside an entry it rewrites (SCENE/colmap/..., SCENE/sparse/...;
 SCENE/images itself is posed in place, left as it is); and an existing SCENE it did not mark that holds
 other files (someone else's dataset, a home folder) -- with --force too, before deleting anything.
@@ -21,18 +21,38 @@ DOWNSCALES = (2, 4, 8)
 OUTPUTS = ("colmap", "sparse", "images", *(f"images_{f}" for f in DOWNSCALES), "poses_bounds.npy",
            "transforms.json")
 MARKER = Path("colmap") / STAGES_FILE
+FRAMES = "frames"  # a video's frames (radiance.poses.video), kept over reruns, with FRAMES_INDEX
+FRAMES_INDEX = Path(FRAMES) / "frames.json"
 RUN_STATE = "run_state.json"  # `radiance run` records its stages in SCENE before it calls poses
 
 
-def check_scene(photos_dir: Path, scene: Path, keep: tuple[str, ...] = ()) -> bool:
+def check_scene(photos_dir: Path, scene: Path) -> bool:
     """InputError unless ``radiance poses photos_dir --out scene`` may write scene; whether the photos
-    are scene/images itself (posed in place). keep: other entries of scene that are inputs (a video
-    beside its frames). Creates nothing."""
+    are scene/images itself (posed in place). photos_dir may be a video (its frames go to SCENE/frames).
+    Creates nothing."""
+    photos_dir, keep = Path(photos_dir), set()
+    if photos_dir.is_file():
+        keep = _check_video(photos_dir, scene)
+        photos_dir = scene / FRAMES
     in_place = _check_locations(photos_dir, scene)
     check_writable(scene, "--out")
     if scene.is_dir() and not (scene / MARKER).is_file():
-        _check_unclaimed(photos_dir, scene, in_place, set(keep))
+        _check_unclaimed(photos_dir, scene, in_place, keep)
     return in_place
+
+
+def _check_video(video: Path, scene: Path) -> set[str]:
+    """Refuse a video inside what radiance rewrites (SCENE/frames, SCENE/colmap, ...) and a SCENE/frames
+    radiance did not write; the entry of SCENE that holds the video, if any (an input to leave alone)."""
+    v, out = video.resolve(), scene.resolve()
+    top = v.relative_to(out).parts[0] if out in v.parents else None
+    if top in (FRAMES, *OUTPUTS):
+        raise InputError(f"{video} is inside {scene / top}, which radiance rewrites; move the video out of {scene} "
+                         f"or choose another --out")
+    frames = scene / FRAMES
+    if (frames.exists() or frames.is_symlink()) and (frames.is_symlink() or not (scene / FRAMES_INDEX).is_file()):
+        raise InputError(f"{frames} already exists and radiance did not write it; choose another --out")
+    return {top} if top else set()
 
 
 def _check_locations(photos_dir: Path, scene: Path) -> bool:

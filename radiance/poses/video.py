@@ -26,10 +26,8 @@ from radiance.errors import InputError
 from radiance.files import atomic_path, write_text
 from radiance.poses.photos import MIN_PHOTOS, VIDEO_EXTS, list_photo_files
 from radiance.poses.progress import StageBar, say
-from radiance.poses.scene_folder import OUTPUTS, check_scene, claim
+from radiance.poses.scene_folder import FRAMES, FRAMES_INDEX, check_scene, claim
 
-FRAMES_DIR = "frames"  # SCENE/frames: the kept frames, and INDEX_FILE
-INDEX_FILE = "frames.json"
 SCORE_SIZE = 320  # longest side (px) of the grey copy sharpness is measured on
 JPEG_QUALITY = 95
 
@@ -50,7 +48,7 @@ class VideoFrames:
     def line(self) -> str:
         """The summary line: how many of how many, and where they are listed."""
         return (f"kept {len(self.names)} of {self.total} frames of {self.video} (the sharpest of each "
-                f"window), listed in {self.folder / INDEX_FILE}")
+                f"window), listed in {self.folder / FRAMES_INDEX.name}")
 
 
 def is_video(path) -> bool:
@@ -89,8 +87,10 @@ def frames_from_video(video: Path, scene: Path, n_windows: int, force: bool = Fa
     earlier run's, when the video and ``n_windows`` are unchanged and ``force`` is off).
 
     Checks first (before anything is written): InputError when SCENE may not be written, when
-    SCENE/frames is someone else's, or when the video cannot be decoded or has under MIN_PHOTOS frames."""
-    folder = check_target(video, scene)
+    SCENE/frames is someone else's (``scene_folder.check_scene``), or when the video cannot be decoded or
+    has under MIN_PHOTOS frames."""
+    check_scene(video, scene)
+    folder = scene / FRAMES
     source = {"video": str(video.resolve()), "bytes": video.stat().st_size, "mtime_ns": video.stat().st_mtime_ns,
               "windows": n_windows}
     earlier = _read_index(folder)
@@ -109,23 +109,6 @@ def frames_from_video(video: Path, scene: Path, n_windows: int, force: bool = Fa
     frames = _as_frames(video, folder, index)
     say(f"video: {frames.line()}")
     return frames
-
-
-def check_target(video: Path, scene: Path) -> Path:
-    """InputError unless the frames of ``video`` may go into SCENE/frames (returned); creates nothing.
-
-    Refused: a video inside what radiance rewrites (SCENE/frames, SCENE/colmap, ...), a SCENE/frames
-    that radiance did not write, and whatever ``check_scene`` refuses."""
-    folder = scene / FRAMES_DIR
-    v, out = video.resolve(), scene.resolve()
-    if out in v.parents and v.relative_to(out).parts[0] in (FRAMES_DIR, *OUTPUTS):
-        raise InputError(f"{video} is inside {scene / v.relative_to(out).parts[0]}, which radiance rewrites; move "
-                         f"the video out of {scene} or choose another --out")
-    if (folder.exists() or folder.is_symlink()) and (folder.is_symlink() or _read_index(folder) is None):
-        raise InputError(f"{folder} already exists and radiance did not write it; choose another --out")
-    keep = (v.relative_to(out).parts[0],) if out in v.parents else ()
-    check_scene(folder, scene, keep=keep)
-    return folder
 
 
 def score_frames(video: Path) -> tuple[np.ndarray, float]:
@@ -180,7 +163,7 @@ def _write_frames(video: Path, index: dict, folder: Path) -> None:
     (built under a temporary name, then renamed into place; an earlier run's folder is replaced)."""
     wanted = {f["index"]: f["name"] for f in index["frames"]}
     if folder.is_dir():
-        shutil.rmtree(folder)  # ours (check_target): an earlier run's frames
+        shutil.rmtree(folder)  # an earlier run's frames: check_scene refused any SCENE/frames not ours
     folder.parent.mkdir(parents=True, exist_ok=True)
     with atomic_path(folder) as tmp:
         tmp.mkdir()
@@ -196,13 +179,13 @@ def _write_frames(video: Path, index: dict, folder: Path) -> None:
         if missing:
             raise InputError(f"{video} gave fewer frames on a second read (frame {missing[0]} is missing); "
                              f"re-encode it (ffmpeg -i IN -c:v libx264 OUT.mp4) and run again")
-        write_text(tmp / INDEX_FILE, json.dumps(index, indent=1))
+        write_text(tmp / FRAMES_INDEX.name, json.dumps(index, indent=1))
 
 
 def _read_index(folder: Path) -> dict | None:
     """SCENE/frames/frames.json when it is radiance's (a dict with a frame list), else None."""
     try:
-        index = json.loads((folder / INDEX_FILE).read_text())
+        index = json.loads((folder / FRAMES_INDEX.name).read_text())
     except (OSError, ValueError):
         return None
     return index if isinstance(index, dict) and isinstance(index.get("frames"), list) else None

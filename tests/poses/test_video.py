@@ -107,6 +107,16 @@ def test_video_refusals_are_one_line(tmp_path):
     with pytest.raises(InputError, match="radiance did not write it"):
         video.frames_from_video(clip, tmp_path / "s3", 80)
     assert not (tmp_path / "s1").exists() and not (tmp_path / "s2").exists()
+    inside = tmp_path / "s4" / "colmap" / "clip.mp4"  # where radiance would delete it
+    inside.parent.mkdir(parents=True)
+    inside.write_bytes(clip.read_bytes())
+    with pytest.raises(InputError, match="which radiance rewrites"):
+        video.frames_from_video(inside, tmp_path / "s4", 80)
+    beside = tmp_path / "s5" / "clip.mp4"  # SCENE holding only the video is fine: its frames go beside it
+    beside.parent.mkdir()
+    write_video(beside, [np.asarray(p) for p in checkerboards(6)])
+    assert video.frames_from_video(beside, tmp_path / "s5", 80).total == 6
+    assert sorted(p.name for p in (tmp_path / "s5").iterdir()) == ["clip.mp4", "colmap", "frames"]
     (tmp_path / "notes.txt").write_text("x")
     from radiance.poses import list_photo_files
 
