@@ -2,10 +2,9 @@
 
 from __future__ import annotations
 
+from radiance.cli.commands import DEVICES
 from radiance.cli.flags import arg_type
 from radiance.settings import positive_float, positive_int, weight
-
-DEVICES = ("cpu", "cuda")
 
 
 def fraction(text: str) -> float:
@@ -40,7 +39,7 @@ def add_export(sub):
     p.add_argument("--colmap", metavar="DIR", help="COLMAP text model (cameras.txt, images.txt, points3D.txt)")
     p.add_argument("--level", type=arg_type(positive_float), metavar="SIGMA",
                    help="density of the isosurface, per world unit (default: where one march step has opacity "
-                        "0.1, -ln(0.9) / step)")
+                        "0.05, -ln(0.95) / step)")
     p.add_argument("--min-component", type=arg_type(fraction), default=0.05, metavar="F",
                    help="drop mesh pieces smaller in area than F times the largest (default 0.05)")
     p.add_argument("--mesh-res", type=arg_type(lattice_points), metavar="N",

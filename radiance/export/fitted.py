@@ -9,9 +9,14 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from radiance.config import RunConfig
 from radiance.errors import InputError
+
+if TYPE_CHECKING:
+    from radiance.field.protocol import Field
+    from radiance.train.scene import Scene
 
 
 @dataclass(frozen=True)
@@ -22,8 +27,8 @@ class Fitted:
     run_dir: Path
     epoch: int
     cfg: RunConfig
-    scene: object
-    field: object
+    scene: Scene
+    field: Field
 
 
 def load_fitted(run_dir: Path | str, epoch: int | None = None) -> Fitted:

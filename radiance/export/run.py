@@ -16,7 +16,7 @@ from radiance.errors import InputError
 from radiance.export import cameras, mesh, mitsuba_scene
 from radiance.export.fitted import Fitted, image_plan, load_fitted, object_box, scene_up
 from radiance.export.outputs import check_file_target, check_folder_target
-from radiance.export.surface import Surface, check_meshable, extract_surface
+from radiance.export.surface import Surface, extract_surface
 from radiance.files import write_text
 
 
@@ -70,7 +70,6 @@ def export_run(run_dir, epoch: int | None = None, mesh_out=None, points=None, mi
     sparse = _sparse_points(fitted, plan) if targets.points else None
     surface = None
     if targets.mesh or targets.mitsuba or (targets.points and sparse is None):
-        check_meshable(fitted.field)
         surface = extract_surface(fitted.field, level, min_component, mesh_res)
     lines = []
     if targets.mesh:

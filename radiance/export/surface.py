@@ -3,13 +3,16 @@ vertex coloured by the field seen from outside.
 
 The level. A march step of ``dt`` world units through density sigma has opacity 1 - exp(-sigma dt); the
 default level is the density whose opacity over one march step (the field's final step, half a voxel) is
-STEP_OPACITY = 0.1, sigma = -ln(0.9) / dt (1 / world unit): about seven such steps make a ray half opaque.
-Where the fit made a surface sharp, the density jumps through every level inside a voxel and the choice
-hardly moves it; a fit that is still soft (few epochs, small images) reaches a per-step opacity of 0.5
-almost nowhere, so that level would lose most of the object. Measured on a 64-pixel, 24-view, 8-epoch
-table fit: Chamfer distance to the true surface 2.7, 1.3, 0.75 and 1.5 % of its diagonal at per-step
-opacity 0.02, 0.05, 0.1 and 0.2 (0.2 opens holes); silhouette IoU against the fit's own opacity 0.93,
-0.96, 0.91 and 0.01 at 0.02, 0.05, 0.1 and 0.5. ``level`` overrides it.
+STEP_OPACITY = 0.05, sigma = -ln(0.95) / dt (1 / world unit): about 14 such steps make a ray half opaque.
+Where the fit made a surface sharp, the density rises through every level within a voxel and the choice
+hardly moves the surface. A fit that is still soft (few epochs, small images) spreads an object's density
+over many steps and reaches a per-step opacity of 0.5 almost nowhere; there the level decides what the
+mesh holds. The level whose mesh best outlines what the fit renders opaque (silhouettes against opacity
+0.5 in its training views) came out at a per-step opacity of 0.03 to 0.065 on four small table fits,
+hence 0.05. A higher level hugs the true surface more tightly on a soft fit (64-pixel, 24-view, 8-epoch
+table: Chamfer distance 1.3 % of the diagonal at 0.05, 0.75 % at 0.1) but shrinks it and opens holes
+(silhouette IoU against the fit's opacity there 0.96 at 0.05, 0.91 at 0.1, 0.01 at 0.5; on a 48-pixel
+6-epoch fit 0.88 at 0.05 and 0.34 at 0.1). ``level`` overrides it.
 
 The density is evaluated by calling the field (``field.sigma(points)``) on a regular lattice over its box,
 never read from its raw parameters, so the surface follows the field's own parameterisation. The lattice is
@@ -30,7 +33,7 @@ import numpy as np
 
 from radiance.errors import InputError
 
-STEP_OPACITY = 0.1  # see the module docstring
+STEP_OPACITY = 0.05  # see the module docstring
 CHUNK = 1 << 20  # lattice points per field call
 
 

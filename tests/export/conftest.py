@@ -6,7 +6,7 @@ import pytest
 from radiance.cli import main
 
 SYNTH = ["--views", "16", "--test-views", "2", "--res", "48", "--spp", "16", "--seed", "3"]
-FIT = ["--preset", "tiny", "--grid-res", "48", "--batch-rays", "2048", "--epochs", "6", "--entropy", "0.05",
+FIT = ["--preset", "tiny", "--grid-res", "48", "--batch-rays", "2048", "--epochs", "6", "--entropy", "0.1", "--distortion", "0.01",
        "--no-progress"]
 
 

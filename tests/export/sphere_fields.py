@@ -16,7 +16,7 @@ class SphereField:
     overlap) over the box [-1, 1]^3 with ``res`` cells; colour 0.5 - 0.5 d (sRGB) seen along d, so a point
     seen from outside along -n has colour 0.5 + 0.5 n."""
 
-    def __init__(self, spheres, slope: float = 200.0, res: int = 32, ndc=None):
+    def __init__(self, spheres, slope: float = 20.0, res: int = 32, ndc=None):
         self.spheres = [(np.asarray(c, float), float(r)) for c, r in spheres]
         self.slope = slope
         self.box_min, self.box_max = np.full(3, -1.0), np.full(3, 1.0)

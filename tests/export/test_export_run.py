@@ -4,6 +4,7 @@ against the fit's own opacity from held-out cameras, and camera files read back 
 from __future__ import annotations
 
 import json
+import shutil
 import subprocess
 import sys
 
@@ -98,3 +99,25 @@ def test_no_surface_at_a_level_above_the_field(exported, table_run, capsys):
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "no surface at level 1e+09" in err[0] and "try --level" in err[0], err
     assert written_by_export(exported["--mesh"])  # the earlier mesh is still there, whole
+
+
+def test_points_of_a_colmap_dataset_are_its_sparse_points(exported, table_run, capture, tmp_path):
+    # the run's cameras as a COLMAP dataset with three sparse points: the exported text model plus points,
+    # made binary by pycolmap (in a child process), beside a copy of the photos; a copy of the run reads it
+    data = tmp_path / "colmap_data"
+    shutil.copytree(capture / "images", data / "images")
+    text = tmp_path / "text"
+    shutil.copytree(exported["--colmap"], text)
+    points = np.array([[0.1, 0.2, -0.3], [0.0, 0.0, 0.0], [-0.4, 0.5, 0.2]])
+    (text / "points3D.txt").write_text("".join(f"{i + 1} {x} {y} {z} 128 128 128 0.0\n" for i, (x, y, z) in
+                                               enumerate(points)))
+    (data / "sparse" / "0").mkdir(parents=True)
+    subprocess.run([sys.executable, "-c", "import sys, pycolmap; pycolmap.Reconstruction(sys.argv[1]).write(sys.argv[2])",
+                    str(text), str(data / "sparse" / "0")], check=True, capture_output=True)
+    run = tmp_path / "run"
+    shutil.copytree(table_run, run)
+    config = json.loads((run / "config.json").read_text())
+    (run / "config.json").write_text(json.dumps({**config, "data": str(data)}))
+    assert main(["export", str(run), "--points", str(tmp_path / "sparse.ply")]) == 0
+    np.testing.assert_allclose(sorted(trimesh.load(tmp_path / "sparse.ply").vertices.tolist()), sorted(points.tolist()),
+                               atol=1e-6)

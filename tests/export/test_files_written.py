@@ -62,7 +62,8 @@ def test_mitsuba_scene_has_the_object_on_the_ground_under_a_sky(sphere, tmp_path
     assert ground.max.x - ground.min.x > 4 * 0.5  # wider than the object
     # the object's reflectance is its linear vertex colour
     si = scene.ray_intersect(mi.Ray3f(mi.Point3f(*(CENTRE + [2.0, 0.0, 0.0]).tolist()), mi.Vector3f(-1.0, 0.0, 0.0)))
-    assert si.is_valid()[0] and si.t[0] == pytest.approx(2.0 - 0.5, abs=0.03)  # the sphere, not the ground
+    radius = np.linalg.norm(sphere.vertices - CENTRE, axis=1).mean()
+    assert si.is_valid()[0] and si.t[0] == pytest.approx(2.0 - radius, abs=0.01)  # the sphere, not the ground
     albedo = np.asarray(si.bsdf().eval_diffuse_reflectance(si)).ravel()
     nearest = np.argmin(np.linalg.norm(sphere.vertices - np.asarray(si.p).ravel(), axis=1))
     np.testing.assert_allclose(albedo, srgb_to_linear(sphere.colors[nearest]), atol=0.05)

@@ -40,9 +40,9 @@ def test_sphere_surface_lies_at_the_level_radius_with_outward_normals_and_outsid
 
 
 def test_small_floaters_are_dropped_unless_asked_to_keep_them():
-    field = SphereField([((0, 0, 0), 0.5), ((0.75, 0.75, 0.75), 0.08)], res=32)
+    field = SphereField([((0, 0, 0), 0.5), ((0.75, 0.75, 0.75), 0.15)], res=32)
     kept = extract_surface(field, min_component=0.0)
-    filtered = extract_surface(field, min_component=0.05)  # floater area ~ (0.08 / 0.5)^2 = 0.026 of the big one's
+    filtered = extract_surface(field, min_component=0.05)  # the floater: radius 0.07 at the level, 0.03 of the area
     far = lambda s: (np.linalg.norm(s.vertices - 0.75, axis=1) < 0.2).sum()  # noqa: E731
     assert far(kept) > 0 and far(filtered) == 0
     assert len(filtered.vertices) < len(kept.vertices)
