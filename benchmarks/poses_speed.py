@@ -8,7 +8,8 @@ photos), gap60 (without 0030-0036: 60 degrees), gap43_1080 (gap43 scaled up to 1
 size). --size scales every case's photos (e.g. 360x640 for a quick look). Each case starts over in a
 temporary folder and prints: photos placed, whether the summary warns of a fold, the largest rotation
 difference from the same photos in the full walk's model (after a similarity alignment; the full case
-runs first) and the seconds of each stage.
+runs first), the seconds of each stage, and the CPU seconds used (a shared machine's wall time is also
+others' work; with 2 cores an idle machine takes at least half the CPU time).
 
 --configs sweeps MAX_SIZE:MAX_FEATURES:MATCHER on the full walk instead: photos placed, the largest turn
 between consecutive photos (a fold shows as ~170 degrees) and the distance of its poses from the first
@@ -20,6 +21,7 @@ from __future__ import annotations
 import argparse
 import datetime
 import os
+import resource
 import sys
 import tempfile
 import time
@@ -38,6 +40,13 @@ STAGES = ("video", "read", "features", "match", "map", "bridge", "remap", "exhau
           "undistort", "write")
 
 
+def cpu_seconds() -> float:
+    """CPU seconds (user + system) this process and its finished children (the COLMAP stages) used: on a
+    shared machine the wall time also counts others' work, the CPU time does not."""
+    own, children = resource.getrusage(resource.RUSAGE_SELF), resource.getrusage(resource.RUSAGE_CHILDREN)
+    return own.ru_utime + own.ru_stime + children.ru_utime + children.ru_stime
+
+
 def make_photos(src: Path, frames, folder: Path, size: tuple[int, int] | None) -> Path:
     """Frames ``frames`` of ``src`` in ``folder``: hard links, or JPEGs resized to ``size`` (W, H)."""
     folder.mkdir(parents=True)
@@ -54,12 +63,12 @@ def make_photos(src: Path, frames, folder: Path, size: tuple[int, int] | None) -
 def pose_case(name: str, photos: Path, reference: dict | None, opts: PosesOptions) -> tuple[str, dict | None]:
     """One case's line, and its poses (name -> Camera) when it placed any."""
     with tempfile.TemporaryDirectory() as tmp:
-        t = time.perf_counter()
+        t, cpu = time.perf_counter(), cpu_seconds()
         try:
             r = run_poses(photos, Path(tmp) / "scene", opts)
         except Exception as exc:  # a case that stops (too few placed) is a result too
             return f"{name:11s} failed after {time.perf_counter() - t:.0f} s: {exc}", None
-        total = time.perf_counter() - t
+        total, cpu = time.perf_counter() - t, cpu_seconds() - cpu
         names, cams, _ = read_sparse_model(Path(tmp) / "scene" / "sparse" / "0")
     print(format_summary(r), file=sys.stderr)
     poses = dict(zip(names, cams))
@@ -70,7 +79,7 @@ def pose_case(name: str, photos: Path, reference: dict | None, opts: PosesOption
     folded = "yes" if (r.folds() if r.is_sequence else []) else "no"
     st = dict(r.stage_seconds)
     return (f"{name:11s} placed {len(r.names):2d}/{r.found}  fold warning {folded:3s}  max rotation vs full walk "
-            f"{vs:24s} " + " ".join(f"{s} {st[s]:.0f}" for s in STAGES if s in st) + f"  total {total:.0f} s"), poses
+            f"{vs:24s} " + " ".join(f"{s} {st[s]:.0f}" for s in STAGES if s in st) + f"  total {total:.0f} s, CPU {cpu:.0f} s"), poses
 
 
 def run_cases(args) -> list[str]:

@@ -14,10 +14,11 @@ So the matches are judged against the poses of the first mapping. Each piece of 
 photos between two seams, placed in one model) has its own frame, consistent inside; a pair's two-view
 rotation (cam_j_from_cam_i) and the two photos' poses give the rotation between their pieces' frames
 (``frame_rotation``). True pairs agree on it (within AGREE_DEG: measured errors 0.5-37 degrees, the
-largest on planar pairs), false ones are off by 140-180 degrees. Of the rotations that enough pairs
-support, the one that turns least across the seam wins: a walk's neighbouring photos are close, and a
-symmetric false match puts the far side of the gap on the far side of the object. Only pairs that
-agree with the chosen rotations (and pairs inside a piece that agree with its own poses) are kept.
+largest on planar pairs), symmetric false ones on another, 180 degrees off, and the rest scatter. The
+symmetric false pairs may be the more (beer without 0030-0036, at 720x1280: 35 against 22), but they
+put the far side of the gap on the far side of the object: of the rotations enough pairs support, the
+best supported that turns at most MAX_GAP_DEG across the seam wins. Only pairs that agree with the
+chosen rotations (and pairs inside a piece that agree with its own poses) are kept.
 """
 
 from __future__ import annotations
@@ -27,6 +28,10 @@ from dataclasses import dataclass
 import numpy as np
 
 AGREE_DEG = 45.0  # a pair agrees with a rotation within this (true: <= 37 deg off; symmetric false: >= 140)
+# A gap turns at most this: symmetric false matches, often the best supported, put the far side of a gap
+# of g degrees on the far side of the object, 180 - g degrees away (beer without 0030-0036: 103 deg for a
+# 76-degree gap, the full walk's turn between 0029 and 0037).
+MAX_GAP_DEG = 90.0
 MIN_BRIDGE_PAIRS = 3  # pairs that must agree on a rotation across a seam before it is believed
 HOP = 2  # a seam: no photo within HOP places on one side matches one within HOP places on the other
 
@@ -81,9 +86,9 @@ def segments(n: int, breaks: list[int], model_of: list[int | None]) -> list[Segm
                 cuts.add(b)  # the unplaced photos between two models are a segment of their own
     edges = [0, *sorted(c for c in cuts if 0 < c < n), n]
     out = []
-    for start, stop in zip(edges[:-1], edges[1:]):
+    for start, stop in zip(edges[:-1], edges[1:]):  # the placed photos of a segment share one model
         models = [model_of[i] for i in range(start, stop) if model_of[i] is not None]
-        out.append(Segment(start, stop, max(set(models), key=models.count) if models else None))
+        out.append(Segment(start, stop, models[0] if models else None))
     return out
 
 
@@ -167,8 +172,7 @@ def _decide_seam(seg_s: Segment, seg_t: Segment, s: int, t: int, seg_of: list[in
     # agree[p, q]: votes p and q within AGREE_DEG (trace(F_p^T F_q) = 1 + 2 cos(angle))
     agree = np.einsum("pij,qij->pq", f, f) > 1.0 + 2.0 * np.cos(np.radians(AGREE_DEG))
     left = np.ones(len(f), dtype=bool)
-    best, best_turn, best_n = None, None, 0
-    while left.sum() >= MIN_BRIDGE_PAIRS:  # clusters, the best supported first
+    while left.sum() >= MIN_BRIDGE_PAIRS:  # clusters, the best supported first: the first plausible one wins
         centre = int(np.argmax(np.where(left, (agree & left) @ w, -1.0)))
         members = agree[centre] & left
         left &= ~members
@@ -176,9 +180,9 @@ def _decide_seam(seg_s: Segment, seg_t: Segment, s: int, t: int, seg_of: list[in
             continue
         mean = mean_rotation(f[members], w[members])
         turn = angle_deg(rotations[b] @ mean @ rotations[a].T)
-        if best_turn is None or turn < best_turn:
-            best, best_turn, best_n = mean, turn, int(members.sum())
-    return Seam(a, b, best_turn, best_n), best
+        if turn <= MAX_GAP_DEG:
+            return Seam(a, b, turn, int(members.sum())), mean
+    return Seam(a, b, None, 0), None
 
 
 def mean_rotation(rots: np.ndarray, weights: np.ndarray) -> np.ndarray:

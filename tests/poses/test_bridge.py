@@ -47,11 +47,11 @@ def test_chain_breaks_and_segments():
     assert (2, 4) in pairs and (4, 8) not in pairs  # unplaced photo 4 reaches 2 places: 2..6
 
 
-def walk_in_two_models(n=20, gap_after=9):
-    """A walk turning STEP_DEG about z per photo, cut after ``gap_after``: the first part in model 0
-    (the true frame), the rest in model 1, whose frame is the true one turned by G. Returns the
-    segments, cam_from_world per photo (in its model's frame), the true ones and G."""
-    true = {i: rz(STEP_DEG * i) for i in range(n)}
+def walk_in_two_models(n=20, gap_after=9, gap_deg=STEP_DEG):
+    """A walk turning STEP_DEG about z per photo (``gap_deg`` across the gap after ``gap_after``): the
+    first part in model 0 (the true frame), the rest in model 1, whose frame is the true one turned by G.
+    Returns the segments, cam_from_world per photo (in its model's frame), the true ones and G."""
+    true = {i: rz(STEP_DEG * i + (gap_deg - STEP_DEG) * (i > gap_after)) for i in range(n)}
     g = rx(35.0) @ rz(-70.0)  # frame_1_from_true
     rotations = {i: (true[i] if i <= gap_after else true[i] @ g.T) for i in range(n)}
     segs = [bridge.Segment(0, gap_after + 1, 0), bridge.Segment(gap_after + 1, n, 1)]
@@ -75,6 +75,19 @@ def test_symmetric_false_pairs_are_outvoted_by_the_walk():
     (seam,) = seams
     assert (seam.a, seam.b, seam.pairs) == (9, 10, 4)
     assert seam.turn_deg == pytest.approx(STEP_DEG, abs=4.5)  # the walk's own step, not 180 - 18
+
+
+def test_a_few_chance_pairs_do_not_outvote_the_walk():
+    # a 75-degree gap; three weak pairs agree by chance on a rotation that would turn less across it
+    segs, rotations, true, g = walk_in_two_models(gap_deg=75.0)
+    chance = rx(55.0) @ rz(-60.0)  # frame_true_from_frame_true', what the chance pairs imply
+    turn = bridge.angle_deg(true[10] @ chance @ true[9].T)
+    assert bridge.angle_deg(chance) > bridge.AGREE_DEG and turn < 75.0  # a separate, smaller turn
+    pairs = {(i, j): (60, true[j] @ true[i].T) for i, j in [(0, 19), (1, 19), (0, 18), (1, 18)]}
+    pairs.update({(i, j): (20, true[j] @ chance @ true[i].T) for i, j in [(2, 12), (3, 13), (4, 14)]})
+    keep, (seam,) = bridge.judge_pairs(segs, rotations, pairs, near=2)
+    assert seam.turn_deg == pytest.approx(75.0, abs=1e-6) and seam.pairs == 4
+    assert keep == {(0, 19), (1, 19), (0, 18), (1, 18)}
 
 
 def test_a_seam_too_few_pairs_reach_across_is_left_undecided():
