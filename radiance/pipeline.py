@@ -5,6 +5,10 @@ fit`` and ``radiance render``), SCENE/report.html with report.md and report_file
 SCENE/run_state.json records the settings each stage last ran with: a JSON of its config (PosesOptions,
 the RunConfig, the render options, the report's paths).
 
+The fit's settings not given on the command line come from the default schedule (radiance.schedule): a
+training resolution of about 500 px, a 20-minute budget, and the epochs that budget holds. The run holds
+SCENE's lock (radiance.files.folder_lock) throughout, so a second ``radiance run`` on it is refused.
+
 A stage is up to date when it finished with the same settings, its outputs all exist, and the oldest of
 them is newer than the newest of its inputs. Otherwise it runs, its outputs become newer than the next
 stage's inputs, and so that stage runs too. A fit interrupted part-way (or extended with a larger
@@ -23,7 +27,8 @@ from typing import TYPE_CHECKING
 
 from radiance.config import RunConfig
 from radiance.errors import InputError
-from radiance.files import check_writable, write_text
+from radiance.files import folder_lock, write_text
+from radiance.schedule import budget_epochs, default_downscale
 from radiance.stages import clear_run, fit_summary, latest_epoch, run_fit, run_render
 
 if TYPE_CHECKING:
@@ -58,15 +63,23 @@ class RenderOptions:
 
 @dataclass(frozen=True)
 class RunOptions:
-    """What ``radiance run`` was asked for. fit: the requested RunConfig (preset and flags); its data and,
-    with ``res`` (longest side in pixels of the training images), its downscale are filled in when the
-    fit's turn comes."""
+    """What ``radiance run`` was asked for. fit: the requested RunConfig (preset and flags); its data, and
+    its downscale and epochs where asked for below, are filled in when the fit's turn comes (they need the
+    posed images).
+
+    res: the training images' longest side is at most this many pixels (a whole-number downscale);
+    auto_downscale: the default schedule's downscale instead (radiance.schedule.default_downscale);
+    auto_epochs: fit.epochs becomes the whole epochs that fit.budget_minutes holds at the assumed rate
+    (radiance.schedule.budget_epochs), at most the requested fit.epochs.
+    """
 
     photos: Path
     scene: Path
     poses: PosesOptions
     fit: RunConfig
     res: int | None = None
+    auto_downscale: bool = False
+    auto_epochs: bool = False
     render: RenderOptions = field(default_factory=RenderOptions)
     progress: bool = True
 
@@ -142,8 +155,8 @@ def poses_stage(o: RunOptions) -> Stage:
                  (*outs, o.scene / "poses_bounds.npy", o.scene / "transforms.json"))
 
 
-def downscale_for(scene: Path, res: int) -> int:
-    """Whole-number downscale that brings SCENE/images' longest side to at most ``res`` pixels."""
+def longest_side(scene: Path) -> int:
+    """The longest side in pixels of SCENE/images' first photo (the posed photos share one size)."""
     from PIL import Image
 
     folder = scene / "images"
@@ -151,14 +164,29 @@ def downscale_for(scene: Path, res: int) -> int:
     if first is None:
         raise InputError(f"{scene / 'images'} holds no images; re-run `radiance poses`")
     with Image.open(first) as im:
-        longest = max(im.size)
-    return max(1, -(-longest // res))
+        return max(im.size)
+
+
+def downscale_for(scene: Path, res: int) -> int:
+    """Whole-number downscale that brings SCENE/images' longest side to at most ``res`` pixels."""
+    return max(1, -(-longest_side(scene) // res))
 
 
 def fit_config(o: RunOptions) -> RunConfig:
-    """The fit's RunConfig: the requested one on SCENE, its downscale from ``res`` (needs the posed images)."""
+    """The fit's RunConfig: the requested one on SCENE, its downscale from ``res`` or the default schedule,
+    its epochs from the budget when asked (both need the posed images)."""
+    from radiance.data import training_size
+
     cfg = replace(o.fit, data=str(o.scene.resolve()))
-    return replace(cfg, downscale=downscale_for(o.scene, o.res)) if o.res is not None else cfg
+    if o.res is not None:
+        cfg = replace(cfg, downscale=downscale_for(o.scene, o.res))
+    elif o.auto_downscale:
+        cfg = replace(cfg, downscale=default_downscale(longest_side(o.scene)))
+    if o.auto_epochs:
+        n_train, _, width, height = training_size(o.scene, cfg.downscale, cfg.holdout_every)
+        epochs = budget_epochs(n_train * width * height, cfg.fit.budget_minutes, cfg.model)
+        cfg = replace(cfg, fit=replace(cfg.fit, epochs=min(epochs, cfg.fit.epochs)))
+    return cfg
 
 
 def fit_stage(o: RunOptions, poses: Stage, cfg: RunConfig) -> Stage:
@@ -269,7 +297,8 @@ def describe(name: str, o: RunOptions, plan: str, cfg: RunConfig | None) -> str:
     if name == "fit" and plan == "resume":
         return f"resuming: {o.run_dir} from epoch {latest_epoch(o.run_dir)} to {cfg.fit.epochs}"
     if name == "fit":
-        return f"running: {cfg.model} fit of {o.scene} into {o.run_dir}, {cfg.fit.epochs} epochs"
+        budget = f", at most {cfg.fit.budget_minutes:g} minutes of training" if cfg.fit.budget_minutes > 0 else ""
+        return f"running: {cfg.model} fit of {o.scene} into {o.run_dir}, {cfg.fit.epochs} epochs{budget}"
     return f"running: {o.run_dir} -> " + (str(o.run_dir / "render") if name == "render" else
                                           str(o.scene / "report.html"))
 
@@ -280,9 +309,17 @@ def run_pipeline(o: RunOptions) -> Path:
     Raises InputError for bad input (a stage's own InputError names the stage), and whatever a stage
     raises otherwise (StageError, radiance.errors.Interrupted); the stage is then left marked unfinished.
     """
+    from radiance.poses import check_scene
+
     poses = poses_stage(o)  # a missing or empty PHOTOS fails here, before anything is written
-    check_writable(o.scene)
-    o.scene.mkdir(parents=True, exist_ok=True)
+    check_scene(o.photos, o.scene)  # so does an --out that poses would refuse (PHOTOS itself, others' files)
+    with folder_lock(o.scene):  # the stages lock their own folders (SCENE/run_<model>), never SCENE
+        run_stages(o, poses)
+    return o.scene / "report.html"
+
+
+def run_stages(o: RunOptions, poses: Stage) -> None:
+    """Each stage in turn: skipped when up to date, else described, run and recorded in run_state.json."""
     state = State(o.scene)
     progress = Progress(len(STAGES), o.progress)
     try:
@@ -308,4 +345,3 @@ def run_pipeline(o: RunOptions) -> Path:
             progress.step()
     finally:
         progress.close()
-    return o.scene / "report.html"

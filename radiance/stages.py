@@ -32,26 +32,32 @@ def check_fit_target(cfg: RunConfig, run_dir: Path, resume: bool) -> None:
 def run_fit(cfg: RunConfig, run_dir: Path, resume: bool, progress: bool, announce: Callable[[str], None]):
     """Load cfg.data, then fit it into ``run_dir`` (radiance.train.fit); returns the FitResult.
 
-    announce: called with each line that describes the fit before it starts (the scene frame, and for the
-    voxel grid where it samples).
+    announce: called with each line that describes the fit before it starts (the scene frame, how the masks
+    were found, for the voxel grid where it samples, and the plan: radiance.schedule.plan_text).
     """
     from radiance import backend
 
     backend.use_variant(cfg.device)
     from radiance.data import load_dataset
     from radiance.frame import describe
+    from radiance.schedule import plan_text
     from radiance.train.fit import fit
     from radiance.train.grid_model import outer_resolution, uses_ndc
     from radiance.train.scene import scene_of
 
     dataset = load_dataset(cfg.data, downscale=cfg.downscale, holdout_every=cfg.holdout_every,
-                           center=cfg.frame.center, radius=cfg.frame.radius, up=cfg.frame.up, masks=cfg.masks)
+                           center=cfg.frame.center, radius=cfg.frame.radius, up=cfg.frame.up, masks=cfg.masks,
+                           progress=progress)
     announce(f"scene frame: {describe(dataset.frame)}")
+    if dataset.mask_convention is not None:
+        announce(f"masks: {dataset.mask_convention}")
     if cfg.model == "grid":
         scene = scene_of(dataset)
         where = ("normalized device coordinates (linear in disparity, to infinity)" if uses_ndc(cfg, scene) else
                  "world box" + (" + background grid" if outer_resolution(cfg, scene) else ""))
         announce(f"sampling: {where}")
+    announce(plan_text(len(dataset.train), len(dataset.names), dataset.width, dataset.height, cfg.fit.epochs,
+                       cfg.fit.budget_minutes, cfg.model))
     return fit(dataset, cfg, Path(run_dir), resume=resume, progress=progress)
 
 
@@ -89,9 +95,14 @@ def check_render_target(run_dir: Path) -> None:
 
 def run_render(run_dir: Path, device: str, epoch: int | None = None, orbit: bool = True,
                  frames: int | None = None, path: str = "auto", progress: bool = True) -> tuple[Path, str]:
-    """Render ``run_dir`` (radiance.render.views.render_run); returns (RUN/render, its mean-metrics line)."""
-    from radiance import backend
+    """Render ``run_dir`` (radiance.render.views.render_run); returns (RUN/render, its mean-metrics line).
 
+    path: a render path kind or a camera_path.json (radiance.render.paths), read before anything renders;
+    frames: None for the path's own count (a camera_path.json's), else the run's."""
+    from radiance import backend
+    from radiance.render.paths import path_frames
+
+    frames = path_frames(path, frames)  # a bad camera_path.json is refused here, before any rendering
     backend.use_variant(device)
     from radiance.render.views import render_run
 

@@ -96,11 +96,12 @@ def shown(value) -> str:
     return str(value)
 
 
-def help_text(s: SettingFlag, prefix: str = "") -> str:
-    """``s``'s help with its default: the declared default_text, or each model's default-preset value."""
-    if s.flag.default_text is not None:
+def help_text(s: SettingFlag, prefix: str = "", default: str | None = None) -> str:
+    """``s``'s help with its default: ``default``, else the declared default_text, else each model's
+    default-preset value."""
+    if default is None and s.flag.default_text is not None:
         default = s.flag.default_text
-    else:
+    elif default is None:
         models = [s.flag.model] if s.flag.model else list(MODELS)
         values = {m: s.default(m) for m in models}
         first = values[models[0]]
@@ -108,17 +109,19 @@ def help_text(s: SettingFlag, prefix: str = "") -> str:
     return f"{prefix}{s.flag.help} (default {default})".replace("%", "%%")
 
 
-def add_setting_flags(parser: argparse.ArgumentParser, prefix: str = "", skip: tuple[str, ...] = ()) -> None:
+def add_setting_flags(parser: argparse.ArgumentParser, prefix: str = "", skip: tuple[str, ...] = (),
+                      defaults: dict[str, str] | None = None) -> None:
     """Add a flag for every setting (but those whose dest is in ``skip``); each defaults to None: not given.
 
-    prefix: put before each help text (``radiance run`` says which stage a flag is for).
+    prefix: put before each help text (``radiance run`` says which stage a flag is for); defaults: dest ->
+    the default its help states, for a command that fills in its own (``radiance run``'s schedule).
     """
     groups = {m: parser.add_argument_group(title) for m, title in GROUPS.items()}
     for s in setting_flags():
         if s.dest in skip:
             continue
         where = groups[s.flag.model] if s.flag.model else parser
-        kwargs = {"dest": s.dest, "default": None, "help": help_text(s, prefix)}
+        kwargs = {"dest": s.dest, "default": None, "help": help_text(s, prefix, (defaults or {}).get(s.dest))}
         if s.flag.choices:
             where.add_argument(s.name, choices=s.flag.choices, **kwargs)
         elif s.flag.parse is None:
@@ -218,6 +221,19 @@ def add_render_flags(parser: argparse.ArgumentParser, prefix: str = "") -> None:
                         help=f"{prefix}render the orbit GIF (default on)")
     parser.add_argument("--frames", type=arg_type(positive_int), metavar="N",
                         help=f"{prefix}frames of the GIF (default the run's: 120; 8 with --preset tiny)")
-    parser.add_argument("--path", choices=["auto", "orbit", "spiral"], default="auto",
-                        help=f"{prefix}GIF camera path: orbit (inward-facing captures), spiral (forward-facing, "
-                             "LLFF-style); auto picks from the cameras (default)")
+    parser.add_argument("--path", type=arg_type(render_path), default="auto", metavar="PATH",
+                        help=f"{prefix}camera path of the GIF and MP4: orbit (inward-facing captures), spiral "
+                             "(forward-facing, LLFF-style), cameras (a smooth path through the photos' cameras in "
+                             "name order), or a nerfstudio camera_path.json (its own size, frames and fps); auto "
+                             "picks orbit or spiral from the cameras (default)")
+
+
+def render_path(text: str) -> str:
+    """--path: a path kind (radiance.render.paths.PATH_KINDS), or a .json file made absolute (read later)."""
+    from radiance.render.paths import PATH_KINDS, is_path_file
+
+    if text in PATH_KINDS:
+        return text
+    if is_path_file(text):
+        return str(Path(text).resolve())
+    raise ValueError(f"must be {', '.join(PATH_KINDS)} or a camera_path.json file, got {text!r}")

@@ -11,10 +11,15 @@ from radiance.cli.flags import (add_poses_flags, add_preset_flag, add_render_fla
                                 poses_options, preset_config)
 from radiance.errors import InputError
 from radiance.files import check_writable
+from radiance.schedule import DEFAULT_LONG_SIDE_PX, RUN_BUDGET_MINUTES
 from radiance.settings import positive_int
 
 log = logging.getLogger(__name__)
 DEMO_GRID = {"grid_res": 96, "batch_rays": 4096}  # pinned grid, 4k-ray batches: more, smaller steps for 100-px photos
+RUN_DEFAULTS = {  # radiance run's own defaults (radiance.schedule), as its --help states them
+    "downscale": f"the whole number that brings the photos' longest side nearest {DEFAULT_LONG_SIDE_PX} px",
+    "budget": f"{RUN_BUDGET_MINUTES:g} minutes",
+    "epochs": "as many as the budget holds at an assumed rate, at most the preset's (20; tiny: its own 6)"}
 
 
 def add_demo(sub):
@@ -62,21 +67,31 @@ def add_run(sub):
     p.add_argument("photos", help="folder of JPEG/PNG photos, or a video (MP4, MOV...); never modified")
     p.add_argument("--out", required=True, help="scene folder: dataset, run_<model>/ and report.html")
     p.add_argument("--res", type=arg_type(positive_int), metavar="PX",
-                   help="fit: train on images whose longest side is at most PX (a whole-number --downscale)")
+                   help="fit: train on images whose longest side is at most PX (a whole-number --downscale; "
+                        f"default: the downscale nearest {DEFAULT_LONG_SIDE_PX} px)")
     add_preset_flag(p, "fit: ")
-    add_setting_flags(p, "fit: ")
+    add_setting_flags(p, "fit: ", defaults=RUN_DEFAULTS)
     add_poses_flags(p, "poses: ")
     add_render_flags(p, "render: ")
     p.add_argument("--no-progress", action="store_true", help="plain stage lines, no progress bars")
 
 
 def cmd_run(args) -> int:
+    """The default schedule (radiance.schedule) fills in what the flags leave: the resolution, a
+    RUN_BUDGET_MINUTES budget and, but with --preset tiny, the epochs that budget holds."""
     from radiance.pipeline import RenderOptions, RunOptions, run_pipeline
+    from radiance.render.paths import path_frames
 
     if args.res is not None and args.downscale is not None:
         raise InputError("give --res or --downscale, not both")
-    opts = RunOptions(Path(args.photos), Path(args.out), poses=poses_options(args), fit=preset_config(args),
-                      res=args.res, render=RenderOptions(orbit=args.orbit, frames=args.frames, path=args.path),
+    path_frames(args.path, args.frames)  # a bad camera_path.json is refused before any stage runs
+    fit = preset_config(args)
+    if args.budget is None:
+        fit.fit.budget_minutes = RUN_BUDGET_MINUTES
+    opts = RunOptions(Path(args.photos), Path(args.out), poses=poses_options(args), fit=fit, res=args.res,
+                      auto_downscale=args.res is None and args.downscale is None,
+                      auto_epochs=args.epochs is None and args.preset == "default",
+                      render=RenderOptions(orbit=args.orbit, frames=args.frames, path=args.path),
                       progress=not args.no_progress)
     report = run_pipeline(opts)
     print(f"report: {report}")

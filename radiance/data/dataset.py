@@ -21,6 +21,8 @@ Formats, detected from a folder's files in this order (one module each):
 "Every 8th held out" is LLFF's convention: index % 8 == 0 of the name-sorted list is the test set.
 An image whose size differs from its camera's by a whole-image resize (same aspect ratio: LLFF's
 images_N, downsized photos) gets its camera resized with it, u -> u * w / W, as LLFF's loader does.
+Photos with lens distortion (transforms.json's k1 k2 k3 p1 p2) are resampled to their pinhole camera as
+they load (radiance.data.lens): a Dataset holds pinhole images only.
 """
 
 from __future__ import annotations
@@ -90,7 +92,8 @@ class Dataset:
 
 
 def load_dataset(path, downscale: int = 1, holdout_every: int | None = None,
-                 background=(1.0, 1.0, 1.0), center=None, radius=None, up=None, masks=None) -> Dataset:
+                 background=(1.0, 1.0, 1.0), center=None, radius=None, up=None, masks=None,
+                 progress: bool = True) -> Dataset:
     """Read a dataset folder; its format (synth, LLFF, transforms.json, COLMAP) is detected from its files.
 
     downscale: whole number N; images are cropped to multiples of N and N x N box-averaged, cameras follow
@@ -100,6 +103,7 @@ def load_dataset(path, downscale: int = 1, holdout_every: int | None = None,
     center (3,), radius, up (3,): override the scene frame found from the cameras (radiance.frame.resolve).
     masks: folder of per-photo object masks (radiance.data.masks): photos are composited over ``background``,
         which then counts as known.
+    progress: a progress bar on stderr (a terminal only) while many images decode.
     Raises InputError (one line naming the file and the fix) on any bad input.
     """
     root = Path(path)
@@ -107,17 +111,25 @@ def load_dataset(path, downscale: int = 1, holdout_every: int | None = None,
     plan = scan(root, factor)
     frame, bbox = scene_frame(root, plan, center, radius, up)
     train, test = _split(root, plan, holdout_every)
-    cam0 = plan.cameras[0]
-    if min(cam0.width, cam0.height) < plan.factor:
-        raise InputError(f"downscale {factor} is larger than the {cam0.width}x{cam0.height} images in {root}")
+    cam0 = _check_factor(root, plan, factor)
     bg = background_colour(background)
     masked, convention = masks_for(masks, plan.names, bg, (cam0.width, cam0.height)) if masks is not None \
         else (None, None)
-    images, composited = read_images(plan.paths, bg, plan.factor, masked)
+    images, composited = read_images(plan.paths, bg, plan.factor, masked, plan.cameras, plan.distortion, progress)
     cameras = tuple(c.scaled(plan.factor) for c in plan.cameras) if plan.factor > 1 else plan.cameras
     known_bg = bg.astype(np.float64) if composited or masks is not None else plan.background
     return Dataset(root, plan.format, plan.names, cameras, images, train, test, bbox, plan.bounds, known_bg, frame,
                    convention)
+
+
+def training_size(path, downscale: int = 1, holdout_every: int | None = None) -> tuple[int, int, int, int]:
+    """(training images, all images, width, height in pixels after ``downscale``) of a dataset folder, from
+    its files' headers (no pixels decoded); InputError as load_dataset."""
+    root = Path(path)
+    plan = scan(root, _whole_number(downscale, "downscale", 1))
+    train, _ = _split(root, plan, holdout_every)
+    cam = _check_factor(root, plan, downscale).scaled(plan.factor)
+    return len(train), len(plan.names), cam.width, cam.height
 
 
 def scan(root: Path, downscale: int) -> Plan:
@@ -162,6 +174,14 @@ def _check_folder(root: Path) -> None:
         raise InputError(f"{root}: cannot list the folder ({one_line(exc)})") from None
     if empty:
         raise InputError(f"{root} is empty; expected {EXPECTED}")
+
+
+def _check_factor(root: Path, plan: Plan, downscale: int) -> Camera:
+    """The plan's first camera; InputError when ``downscale`` would leave its images no pixels."""
+    cam0 = plan.cameras[0]
+    if min(cam0.width, cam0.height) < plan.factor:
+        raise InputError(f"downscale {downscale} is larger than the {cam0.width}x{cam0.height} images in {root}")
+    return cam0
 
 
 def _split(root: Path, plan: Plan, holdout_every: int | None) -> tuple[np.ndarray, np.ndarray]:

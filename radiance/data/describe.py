@@ -31,6 +31,10 @@ def describe(path) -> str:
             ("centres", f"{_vec(centres.min(0))} .. {_vec(centres.max(0))} (world units)"),
             ("frame", frame_text(frame)),
             ("bbox", "unknown" if bbox is None else f"{_vec(bbox[0])} .. {_vec(bbox[1])} (from {box_from})")]
+    if plan.distortion is not None:
+        lenses = [d for d in plan.distortion if d is not None]
+        rows.append(("lens", f"{len(lenses)} photos with OpenCV lens distortion ({lenses[0].describe()}"
+                             f"{', first photo' if len(set(lenses)) > 1 else ''}), undistorted when loaded"))
     if plan.bounds is None:
         rows.append(("near/far", "unknown"))
     else:

@@ -15,6 +15,11 @@ is applied). By Pillow mode:
 
 An alpha band, or a colour key (``info['transparency']``: pixels equal to it are transparent), gives alpha.
 EXIF orientation is applied (values 5-8 swap width and height).
+
+Photos to be downscaled are decoded small: a JPEG's decoder scales by 1/2, 1/4 or 1/8 in the DCT (Pillow's
+draft mode) when that divides the downscale and the photo's sides, which decodes 4-64x fewer pixels; each
+scaled pixel is (within 8-bit rounding) the mean of the block it replaces, and the box average then
+finishes the downscale as it would have at full size.
 """
 
 from __future__ import annotations
@@ -25,13 +30,17 @@ from pathlib import Path
 
 import numpy as np
 import PIL.Image
+from tqdm import tqdm
 
+from radiance.data.lens import undistort
 from radiance.data.readers import one_line
 from radiance.errors import InputError
 
 ORIENTATION_TAG = 0x0112  # EXIF orientation; values 5-8 rotate by 90 degrees and so swap width and height
 IMAGE_ERRORS = (OSError, SyntaxError, ValueError, PIL.Image.DecompressionBombError)
 LOSSY_FORMATS = ("JPEG", "MPO")  # what cameras and masking tools write lossily
+DCT_SCALES = (8, 4, 2)  # the JPEG decoder's own downscales (Pillow's draft mode)
+PROGRESS_MIN_IMAGES = 16  # fewer decode in a moment: no progress bar
 CONVERTED = {"P": "RGB", "PA": "RGBA", "La": "LA", "RGBa": "RGBA", "RGBX": "RGB"}  # through Pillow, exactly
 FULL_SCALE = {"1": 1, "L": 255, "LA": 255, "RGB": 255, "RGBA": 255, "CMYK": 255, "YCbCr": 255,
               "I;16": 65535, "I;16B": 65535, "I;16L": 65535, "I;16N": 65535, "I": 65535, "F": 1}
@@ -51,12 +60,14 @@ class Pixels:
     """One decoded image, upright.
 
     values: (H, W, C) float32 in [0, 1], C = 1 (gray) or 3 (RGB); alpha: (H, W) float32 in [0, 1], or None
-    when the file has none; lossy: stored as JPEG (so masks get thresholded).
+    when the file has none; lossy: stored as JPEG (so masks get thresholded); scale: how many times smaller
+    than the file's own size the decoder made it (1, or a DCT scale: decode's ``shrink``).
     """
 
     values: np.ndarray
     alpha: np.ndarray | None
     lossy: bool
+    scale: int = 1
 
     def over(self, background: np.ndarray) -> np.ndarray:
         """(H, W, 3) float32 RGB composited over ``background`` (3,) in sRGB space: rgb * a + bg * (1 - a)."""
@@ -96,10 +107,15 @@ def common_size(paths) -> tuple[int, int]:
     return sizes[0]
 
 
-def decode(path: Path, what: str = "image") -> Pixels:
-    """The Pixels of one image file (see the module docstring for each mode); InputError naming the file."""
+def decode(path: Path, what: str = "image", shrink: int = 1) -> Pixels:
+    """The Pixels of one image file (see the module docstring for each mode); InputError naming the file.
+
+    shrink: the downscale the caller will apply; a JPEG whose sides the largest DCT scale dividing it also
+    divides is decoded that many times smaller (Pixels.scale says by how much).
+    """
     try:
         with PIL.Image.open(path) as im:
+            scale = _draft(im, shrink)
             samples, full, mode = _samples(path, im)  # before getexif, which loads some formats' pixels
             orientation = im.getexif().get(ORIENTATION_TAG, 1)
             key, lossy = im.info.get("transparency"), im.format in LOSSY_FORMATS
@@ -113,7 +129,21 @@ def decode(path: Path, what: str = "image") -> Pixels:
     elif mode in KEYED and isinstance(key, (int, tuple)):
         alpha = np.any(samples != np.asarray(key).reshape(-1)[: samples.shape[2]], axis=-1).astype(np.float32)
     values = _to_rgb(samples, mode, full)
-    return Pixels(_upright(values, orientation), None if alpha is None else _upright(alpha, orientation), lossy)
+    return Pixels(_upright(values, orientation), None if alpha is None else _upright(alpha, orientation), lossy,
+                  scale)
+
+
+def _draft(im, shrink: int) -> int:
+    """Have the JPEG decoder of open image ``im`` scale it down by the largest DCT scale that divides
+    ``shrink`` and both stored sides (so blocks align with the box average's); the scale it applied, or 1."""
+    w, h = im.size
+    if shrink <= 1 or im.format not in LOSSY_FORMATS:
+        return 1
+    scale = next((s for s in DCT_SCALES if shrink % s == 0 and w % s == 0 and h % s == 0), 1)
+    # Pillow picks the largest DCT scale s with w // s >= the asked width: exactly ``scale`` for these sizes
+    if scale == 1 or im.draft(im.mode, (w // scale, h // scale)) is None:
+        return 1
+    return scale
 
 
 def _upright(a: np.ndarray, orientation) -> np.ndarray:
@@ -214,15 +244,27 @@ def box_mean(img: np.ndarray, factor: int) -> np.ndarray:
     return img[:h * factor, :w * factor].reshape(h, factor, w, factor, 3).mean(axis=(1, 3), dtype=np.float32)
 
 
-def read_images(paths, background: np.ndarray, factor: int, masked=None) -> tuple[np.ndarray, bool]:
-    """(N, H // factor, W // factor, 3) float32 images, decoded and box-averaged one at a time, and whether
-    any had alpha (and so was composited over ``background`` (3,)). masked(i, image): the (H, W, 3) image
-    after its mask (radiance.data.masks), applied at full size."""
+def read_images(paths, background: np.ndarray, factor: int, masked=None, cameras=None, distortion=None,
+                progress: bool = True) -> tuple[np.ndarray, bool]:
+    """(N, H // factor, W // factor, 3) float32 images, decoded (JPEGs at a DCT scale where one fits:
+    decode), undistorted and box-averaged one at a time, and whether any had alpha (and so was composited
+    over ``background`` (3,)).
+
+    masked(i, image): the (H, W, 3) image after its mask (radiance.data.masks), applied at full size (so
+    masked photos are decoded whole). distortion: (N,) radiance.data.lens.Distortion or None per photo, with
+    cameras (N,) its full-size Camera: a photo with one is resampled to that pinhole camera. progress: a bar
+    on stderr while many images decode (a terminal only).
+    """
     out, composited = None, False
-    for i, p in enumerate(paths):
-        pixels = decode(p)
+    quiet = True if not progress or len(paths) < PROGRESS_MIN_IMAGES else None  # None: tqdm's terminal check
+    for i, p in enumerate(tqdm(paths, desc="decoding images", unit="image", file=sys.stderr, leave=False,
+                               disable=quiet)):
+        pixels = decode(p, shrink=factor if masked is None else 1)
         img = pixels.over(background)
-        img = box_mean(img if masked is None else masked(i, img), factor)
+        img = img if masked is None else masked(i, img)
+        if distortion is not None and distortion[i] is not None:
+            img = undistort(img, cameras[i].scaled(pixels.scale), distortion[i])
+        img = box_mean(img, factor // pixels.scale)
         composited |= pixels.alpha is not None
         if out is None:
             out = np.empty((len(paths),) + img.shape, dtype=np.float32)

@@ -11,6 +11,7 @@ from pathlib import Path
 import numpy as np
 
 from radiance.camera import Camera
+from radiance.data.lens import Distortion
 from radiance.errors import InputError
 
 HOLDOUT_EVERY = 8  # LLFF / mip-NeRF 360 convention
@@ -27,7 +28,8 @@ class Plan:
     files' resolution; train, test: int64 indices; factor: the box-average still to apply (1 when an images_N/
     folder already holds downscaled photos); bbox: (2, 3) world box the format gives (synth), or None;
     bounds: (N, 2) near/far (world units), or None; background: (3,) sRGB the format gives (synth), or None;
-    points: (P, 3) sparse world points (COLMAP), or None.
+    points: (P, 3) sparse world points (COLMAP), or None; distortion: (N,) each photo's lens distortion
+    (radiance.data.lens.Distortion, None for a pinhole photo), or None when no photo has any.
     """
 
     format: str
@@ -43,6 +45,7 @@ class Plan:
     bounds: np.ndarray | None = None
     background: np.ndarray | None = None
     points: np.ndarray | None = None
+    distortion: tuple[Distortion | None, ...] | None = None
 
 
 def holdout(n: int, every: int) -> tuple[np.ndarray, np.ndarray]:

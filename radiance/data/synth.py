@@ -11,7 +11,7 @@ from radiance.data.llff import check_bounds
 from radiance.data.pixels import common_size
 from radiance.data.plan import Plan
 from radiance.data.readers import load_npy, read_json, why
-from radiance.data.transforms import Frame, frame_camera, frame_list
+from radiance.data.transforms import Frame, frame_camera, frame_list, lens_distortion
 from radiance.errors import InputError
 
 RERUN = "re-run `radiance synth`"
@@ -33,18 +33,20 @@ def scan_synth(root: Path, downscale: int) -> Plan:
     by_path = {Path(str(f.get("file_path"))).as_posix(): (i, f)
                for i, f in enumerate(frame_list(tpath, meta)) if isinstance(f, dict)}
     size = common_size(paths)
-    cams = []
+    entries = []
     for n, p in zip(names, paths):
         if f"images/{n}" not in by_path:
             raise InputError(f"{tpath} has no frame for images/{n}; {RERUN}")
         i, frame = by_path[f"images/{n}"]
-        cams.append(frame_camera(Frame(tpath, meta, i, frame, p), size))
+        entries.append(Frame(tpath, meta, i, frame, p))
+    cams = [frame_camera(e, size) for e in entries]
     index = {n: i for i, n in enumerate(names)}
     train = np.sort(np.array([index[n] for n in train_names], dtype=np.int64))
     test = np.sort(np.array([index[n] for n in test_names], dtype=np.int64))
     bounds = _synth_bounds(root / "poses_bounds.npy", len(names))
     return Plan("synth", "manifest.json + transforms.json + images/", tuple(paths), tuple(names), tuple(cams),
-                train, test, "from manifest.json", downscale, bbox, bounds, backdrop)
+                train, test, "from manifest.json", downscale, bbox, bounds, backdrop,
+                distortion=lens_distortion(entries))
 
 
 def _read_manifest(path: Path) -> tuple[list[str], list[str], np.ndarray, np.ndarray | None]:

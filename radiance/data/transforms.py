@@ -3,9 +3,11 @@
 
 Each frame's intrinsics (w, h, fl_x, fl_y, cx, cy, camera_angle_x/_y; per frame, else the file's) and
 transform_matrix are checked before they become a Camera: sizes whole numbers in 1..MAX_SIDE px, focal
-lengths positive, angles in (0, pi), everything finite, the matrix rigid. radiance fits pinhole cameras, so
-non-zero distortion coefficients (k1..k4, p1, p2) or a fisheye camera_model are refused, not dropped: the
-photos must be undistorted first. file_path entries must lead to images inside the dataset folder.
+lengths positive, angles in (0, pi), everything finite, the matrix rigid. radiance fits pinhole cameras:
+OpenCV radial-tangential distortion (k1, k2, k3, p1, p2; per frame, else the file's) is honoured by
+undistorting the photos on load (radiance.data.lens); a fisheye camera (camera_model OPENCV_FISHEYE,
+is_fisheye, or a k4, which only the fisheye model has) is refused, not dropped: undistort those photos
+first. file_path entries must lead to images inside the dataset folder.
 """
 
 from __future__ import annotations
@@ -18,13 +20,15 @@ from pathlib import Path
 import numpy as np
 
 from radiance.camera import Camera, from_transforms_frame
+from radiance.data.lens import Distortion
 from radiance.data.pixels import common_size
 from radiance.data.plan import HOLDOUT_EVERY, MAX_SIDE, Plan, fit_camera, holdout, is_image_side
 from radiance.data.readers import IMAGE_EXTS, inside, read_json, why
 from radiance.errors import InputError
 
-DISTORTION_KEYS = ("k1", "k2", "k3", "k4", "p1", "p2")
-PINHOLE_MODELS = ("PINHOLE", "SIMPLE_PINHOLE", "OPENCV", "SIMPLE_RADIAL", "RADIAL")  # pinhole when k = p = 0
+DISTORTION_KEYS = ("k1", "k2", "k3", "p1", "p2")  # OpenCV's radial-tangential model (radiance.data.lens)
+FISHEYE_KEYS = ("k4",)  # instant-ngp writes k4 only for OPENCV_FISHEYE cameras
+PINHOLE_MODELS = ("PINHOLE", "SIMPLE_PINHOLE", "OPENCV", "SIMPLE_RADIAL", "RADIAL")  # with k1 k2 k3 p1 p2 at most
 UNDISTORT = "undistort the photos first (`radiance poses PHOTOS --out SCENE` writes undistorted images)"
 
 
@@ -61,7 +65,8 @@ def scan_transforms(root: Path, downscale: int) -> Plan:
     size = common_size(paths)
     cams = tuple(frame_camera(e, size) for e in entries)
     names = tuple(Path(os.path.relpath(p, root)).as_posix() for p in paths)
-    return Plan("transforms", source, paths, names, cams, train, test, rule, downscale)
+    return Plan("transforms", source, paths, names, cams, train, test, rule, downscale,
+                distortion=lens_distortion(entries))
 
 
 def frames(path: Path, root: Path) -> list[Frame]:
@@ -119,16 +124,28 @@ def _shown(value) -> str:
     return f"{value:g}" if number else repr(value)
 
 
+def lens_distortion(entries) -> tuple[Distortion | None, ...] | None:
+    """Each frame's Distortion (its own coefficients, else its file's; None for a plain pinhole), or None
+    when no frame has any. The frames' lenses were checked by frame_camera."""
+    found = []
+    for e in entries:
+        d = Distortion(**{k: float(e.frame.get(k, e.meta.get(k, 0.0))) for k in DISTORTION_KEYS})
+        found.append(None if d.is_zero else d)
+    return tuple(found) if any(d is not None for d in found) else None
+
+
 def _lens_problem(source: dict) -> str | None:
     """Why the frame or file ``source`` describes a lens radiance does not model, or None."""
     model = source.get("camera_model")
     if model is not None and model not in PINHOLE_MODELS or source.get("is_fisheye"):
         return f"camera_model {model or 'fisheye'} is not a pinhole camera; {UNDISTORT}"
-    given = [(k, source[k]) for k in DISTORTION_KEYS if k in source]
-    bad = [f"{k} = {_shown(v)}" for k, v in given
-           if not isinstance(v, (int, float)) or isinstance(v, bool) or not math.isfinite(v) or v != 0]
+    bad = [f"{k} = {_shown(source[k])} must be a finite number" for k in DISTORTION_KEYS
+           if k in source and not _number(source[k])]
+    bad += [f"{k} = {_shown(source[k])} is a fisheye coefficient (OPENCV_FISHEYE), which radiance does not model"
+            for k in FISHEYE_KEYS if k in source and source[k] != 0]
     if bad:
-        return f"lens distortion {', '.join(bad)}, which radiance does not model; {UNDISTORT}"
+        fisheye = any(k in source and source[k] != 0 for k in FISHEYE_KEYS)
+        return f"lens distortion {', '.join(bad)}" + (f"; {UNDISTORT}" if fisheye else "")
     return None
 
 

@@ -1,10 +1,12 @@
 """Render paths: the Cameras a render moves along, through a capture's scene frame (radiance.frame).
 
 Pure numpy: cameras (camera.Camera, OpenCV axes: +x right, +y down, +z forward) in, Cameras out; world
-units throughout. Two kinds of path: an orbit around the object (around a synthetic scene's box centre, or
-along the circle that a real capture's photographer walked), and for a forward-facing capture an
-LLFF-style spiral through the photos' positions. Every path camera has the first photo's focal lengths (scaled to the requested
-width) and a centred principal point.
+units throughout. The kinds of path (``path_cameras``'s ``path``): an orbit around the object (around a
+synthetic scene's box centre, or along the circle that a real capture's photographer walked); for a
+forward-facing capture an LLFF-style spiral through the photos' positions; ``cameras``, a smooth path
+through the photos' own cameras in capture order (radiance.render.interpolate); and a nerfstudio
+camera_path.json file (radiance.render.camera_path). Every path camera but a camera_path.json's has the
+first photo's focal lengths (scaled to the requested width) and a centred principal point.
 """
 
 from __future__ import annotations
@@ -16,8 +18,32 @@ import numpy as np
 from radiance.camera import Camera, look_at, orbit_poses
 from radiance.errors import InputError
 from radiance.frame import SceneFrame, centers_and_axes, mean_up
+from radiance.render.camera_path import camera_path_cameras, read_camera_path
+from radiance.render.interpolate import interpolate_poses, motion_knots
 
 SPIRAL_TURNS, SPIRAL_Z_RATE, SPIRAL_FOCUS_DT = 2, 0.5, 0.75  # LLFF render_path_spiral's defaults
+PATH_KINDS = ("auto", "orbit", "spiral", "cameras")  # or a camera_path.json file
+VIDEO_FPS = 24  # frames per second of every path's GIF and MP4 but a camera_path.json that gives its own
+
+
+def is_path_file(path: str) -> bool:
+    """Whether a render ``path`` names a camera_path.json file (anything but PATH_KINDS ending in .json)."""
+    return path not in PATH_KINDS and str(path).lower().endswith(".json")
+
+
+def path_frames(path: str, frames: int | None) -> int | None:
+    """Frames a render of ``path`` makes: ``frames`` when given, else a camera_path.json's own
+    (radiance.render.camera_path.CameraPath.frames), else None (the run's default). InputError for a bad
+    file."""
+    if frames is not None or not is_path_file(path):
+        return frames
+    return read_camera_path(path).frames
+
+
+def path_fps(path: str) -> float:
+    """Frames per second of ``path``'s video: a camera_path.json's fps, else VIDEO_FPS."""
+    fps = read_camera_path(path).fps if is_path_file(path) else None
+    return VIDEO_FPS if fps is None else fps
 
 
 def fit_plane(points: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -152,15 +178,38 @@ def orbit_cameras(cameras, center, n_frames: int, size: int = 0) -> list[Camera]
             for pose in orbit_poses(center, float(dist.mean()), elevation, n_frames, up=up)]
 
 
+def capture_order(dataset) -> list[Camera]:
+    """The dataset's cameras in capture order: sorted by image name where the dataset has names (a
+    radiance.train.scene.Scene has none: its cameras are already in the dataset's order, which every format
+    but NeRF-synthetic's train + test files sorts by name)."""
+    names = getattr(dataset, "names", None)
+    order = range(len(dataset.cameras)) if names is None else sorted(range(len(names)), key=lambda i: names[i])
+    return [dataset.cameras[i] for i in order]
+
+
+def camera_walk(cameras, n_frames: int, size: int = 0) -> list[Camera]:
+    """``n_frames`` Cameras along a smooth path through every camera of ``cameras``, in their order: from the
+    first to the last, spaced evenly in distance moved plus angle turned (interpolate.motion_knots), so a
+    pause to turn on the spot does not freeze the video. Intrinsics: path_intrinsics(cameras[0], size)."""
+    poses = np.stack([c.world_from_cam for c in cameras])
+    fx, fy, w, h = path_intrinsics(cameras[0], size)
+    return [Camera(p, fx, fy, w / 2, h / 2, w, h) for p in interpolate_poses(poses, motion_knots(poses), n_frames)]
+
+
 def path_cameras(dataset, path: str, center, n_frames: int, size: int = 0) -> list[Camera]:
-    """A render's n_frames Cameras along ``path``: 'orbit', 'spiral' or 'auto' (spiral for a forward-facing
-    frame, else orbit).
+    """A render's n_frames Cameras along ``path``: 'orbit', 'spiral', 'auto' (spiral for a forward-facing
+    frame, else orbit), 'cameras' (camera_walk through capture_order(dataset)) or a camera_path.json file
+    (its own cameras and size: radiance.render.camera_path).
 
     A synth scene orbits ``center`` (the box centre) as orbit_cameras does; a real capture circles its photos'
     loop (orbit_path), or ``center`` when its centres lie on a line. The spiral (spiral_path) needs near/far
-    bounds. dataset: a data.dataset.Dataset; size: width in pixels (0 = the photos'). InputError for a spiral
-    without bounds.
+    bounds. dataset: a data.dataset.Dataset or train.scene.Scene; size: width in pixels (0 = the photos').
+    InputError for a spiral without bounds or a bad camera_path.json.
     """
+    if is_path_file(path):
+        return camera_path_cameras(read_camera_path(path), n_frames)
+    if path == "cameras":
+        return camera_walk(capture_order(dataset), n_frames, size)
     f = dataset.frame
     if path == "auto":
         path = "spiral" if f is not None and f.forward_facing else "orbit"

@@ -94,3 +94,28 @@ def test_run_bad_input_is_one_line_and_writes_nothing(tmp_path, capsys):
         err = capsys.readouterr().err.strip().splitlines()
         assert len(err) == 1 and err[0].startswith("radiance run: error:") and message in err[0], err
         assert not scene.exists()
+
+
+@pytest.mark.slow
+@pytest.mark.colmap
+def test_a_budget_ends_the_fit_and_every_output_comes_from_its_last_checkpoint(tmp_path, capsys):
+    photos, scene = tmp_path / "photos", tmp_path / "scene"
+    small_beer(photos, range(0, 16, 2))
+    # 50 epochs of 7 x ~18 x 32 rays in 64-ray steps, but 0.03 s of training: the budget ends the first epoch.
+    run = ["run", str(photos), "--out", str(scene), "--matcher", "sequential", "--preset", "tiny", "--epochs", "50",
+           "--budget", "0.0005", "--res", "32", "--batch-rays", "64", "--frames", "4", "--no-progress"]
+    assert main(run) == 0
+    err = capsys.readouterr().err
+    assert stages(err) == dict.fromkeys(ALL, "running")
+    plan = re.search(r"plan: 7 training images of 8 at \d+x\d+ px, [\d,]+ rays per epoch, 50 epochs: about "
+                     r"\d+ s of training at an assumed 4k rays/s \(grid\); the 0.0005-minute budget stops it first", err)
+    assert plan, err
+    records = json.loads((scene / "run_grid" / "metrics.json").read_text())
+    assert records[-1]["epoch"] == 1 and records[-1]["epoch_fraction"] < 1
+    assert sorted(p.name for p in (scene / "run_grid" / "ckpt").iterdir()) == ["epoch_001.npz"]
+    assert json.loads((scene / "run_grid" / "render" / "test" / "index.json").read_text())["epoch"] == 1
+    for name in ("orbit.gif", "orbit.mp4"):
+        assert (scene / "run_grid" / "render" / name).stat().st_size > 0
+    assert f"{records[-1]['psnr']:.2f} dB" in (scene / "report.html").read_text()
+    assert main(run) == 0  # the stopped fit is its stage's output: nothing runs again
+    assert stages(capsys.readouterr().err) == dict.fromkeys(ALL, "up to date")

@@ -1,7 +1,8 @@
 """Files that would load into nonsense are refused in one line naming the file and the row or frame.
 
 Issue 18 items 8 and 15 (bounds, declared sizes and angles, paths out of the folder, hostile JSON) and the
-lens distortion that transforms.json can carry but radiance does not model (issue 17 item 6).
+fisheye lenses that transforms.json can carry but radiance does not model (issue 17 item 6; OpenCV
+radial-tangential distortion is undistorted on load instead: tests/data/test_lens.py).
 """
 
 from __future__ import annotations
@@ -181,17 +182,18 @@ def test_huge_json_is_refused_before_it_is_read(tmp_path):
 
 # ---------------------------------------------------------------- lens distortion
 
-def test_distortion_in_transforms_json_is_refused_with_its_coefficients(tmp_path):
+def test_fisheye_distortion_in_transforms_json_is_refused_with_its_coefficients(tmp_path):
+    # k1 and p2 are undistorted on load now (test_lens.py); a fisheye's k4 is refused, naming them all.
     make_instant_ngp(tmp_path)
-    edit_json(tmp_path / "transforms.json", lambda meta: meta.update(k1=0.01, p2=-0.002))
+    edit_json(tmp_path / "transforms.json", lambda meta: meta.update(k1=0.01, p2=-0.002, k4=0.01, k3="x"))
     message = load_error(tmp_path)
-    assert "transforms.json" in message and "k1 = 0.01" in message and "p2 = -0.002" in message
+    assert "transforms.json" in message and "k4 = 0.01" in message and "k3 = 'x'" in message
     assert "undistort" in message and "radiance poses" in message
 
 
 def test_per_frame_distortion_names_the_frame(tmp_path):
-    message = frame_error(tmp_path, lambda f: f.update(k2=0.3))
-    assert "k2 = 0.3" in message
+    message = frame_error(tmp_path, lambda f: f.update(k2="0.3"))
+    assert "k2 = '0.3'" in message
 
 
 def test_fisheye_camera_model_is_refused(tmp_path):

@@ -1,0 +1,105 @@
+"""``radiance run``'s default schedule (radiance.schedule): about 500 px, a 20-minute budget and the epochs it
+holds, the plan printed before the fit; and what the run checks and locks before it writes anything."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from dataclasses import replace
+
+import numpy as np
+import pytest
+from builders import noise_photo
+from PIL import Image
+
+from radiance import camera
+from radiance.cli import main
+from radiance.config import RunConfig
+from radiance.errors import InputError
+from radiance.pipeline import RunOptions, fit_config, run_pipeline
+from radiance.poses import PosesOptions
+from radiance.schedule import (ASSUMED_RAYS_PER_S, RUN_BUDGET_MINUTES, budget_epochs, default_downscale,
+                               plan_text)
+
+
+def test_the_default_downscale_is_the_whole_number_nearest_500_px():
+    assert [default_downscale(n) for n in (4032, 1280, 1000, 720, 400, 100)] == [8, 3, 2, 1, 1, 1]
+
+
+def test_budget_epochs_fill_the_budget_at_the_assumed_rate():
+    rate = ASSUMED_RAYS_PER_S["grid"]
+    assert budget_epochs(int(rate * 60), 20.0, "grid") == 20  # a minute an epoch: 20 of them
+    assert budget_epochs(int(rate * 60) + 1, 20.0, "grid") == 19
+    assert budget_epochs(10**9, 20.0, "grid") == 1  # never none: the budget then stops the one epoch
+    assert budget_epochs(int(rate * 60), 20.0, "a-plugin") == budget_epochs(int(rate * 60), 20.0, "nerf")
+
+
+def test_the_plan_names_images_rays_epochs_and_the_time_it_expects():
+    # The beer capture at downscale 3: 62 of 71 photos train, 240 x 426 each.
+    text = plan_text(62, 71, 240, 426, 1, 20.0, "grid")
+    rays = 62 * 240 * 426
+    assert text.startswith(f"plan: 62 training images of 71 at 240x426 px, {rays / 1e6:.2f} M rays per epoch, "
+                           "1 epoch: about 26 min of training at an assumed 4k rays/s (grid)")
+    assert text.endswith(f"the 20-minute budget stops it first, at about {1200 * 4000 / rays:.2g} epochs")
+    assert plan_text(10, 12, 48, 48, 6, 0.0, "grid").endswith("about 35 s of training at an assumed 4k rays/s (grid)")
+    assert plan_text(10, 12, 48, 48, 6, 20.0, "grid").endswith("within the 20-minute budget")
+
+
+def write_scene(root, n: int, size: tuple[int, int]) -> None:
+    """An LLFF scene folder of ``n`` flat (width, height) photos on an orbit: what `radiance poses` leaves."""
+    w, h = size
+    cams = [camera.Camera(p, w, w, w / 2, h / 2, w, h) for p in camera.orbit_poses((0, 0, 0), 4.0, 20.0, n)]
+    (root / "images").mkdir(parents=True)
+    for i in range(n):
+        Image.new("RGB", size, (i, 100, 200)).save(root / "images" / f"{i:04d}.png")
+    np.save(root / "poses_bounds.npy", np.stack([camera.to_llff_row(c, 1.0, 8.0) for c in cams]),
+            allow_pickle=False)
+
+
+def options(tmp_path, cfg: RunConfig, **kwargs) -> RunOptions:
+    return RunOptions(tmp_path / "photos", tmp_path / "scene", PosesOptions(), cfg, **kwargs)
+
+
+def test_fit_config_fills_in_the_schedule_from_the_posed_photos(tmp_path):
+    write_scene(tmp_path / "scene", 16, (1000, 750))  # 14 train (every 8th held out), 500 x 375 at downscale 2
+    cfg = RunConfig.default()
+    cfg.fit.budget_minutes = RUN_BUDGET_MINUTES
+    auto = fit_config(options(tmp_path, cfg, auto_downscale=True, auto_epochs=True))
+    rays = 14 * 500 * 375
+    assert auto.downscale == 2
+    assert auto.fit.epochs == min(20, int(RUN_BUDGET_MINUTES * 60 * ASSUMED_RAYS_PER_S["grid"] // rays)) == 1
+    assert cfg.fit.epochs == 20  # the requested config is left as it was
+    assert fit_config(options(tmp_path, cfg, res=300, auto_epochs=True)).downscale == 4  # at most 300 px
+    small = replace(cfg, fit=replace(cfg.fit, budget_minutes=600.0))
+    assert fit_config(options(tmp_path, small, auto_downscale=True, auto_epochs=True)).fit.epochs == 20  # capped
+    assert fit_config(options(tmp_path, cfg)).fit.epochs == 20 and fit_config(options(tmp_path, cfg)).downscale == 1
+
+
+def test_run_refuses_an_out_in_the_photo_folder_before_writing_there(tmp_path, capsys):
+    photos = tmp_path / "photos"
+    photos.mkdir()
+    for i in range(6):
+        noise_photo(photos / f"{i}.jpg", i, size=(40, 30))
+    before = sorted(p.name for p in photos.iterdir())
+    assert main(["run", str(photos), "--out", str(photos), "--no-progress"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "is the photo folder" in err[0], err
+    assert sorted(p.name for p in photos.iterdir()) == before  # no run_state.json, no lock file
+
+
+def test_a_second_run_on_a_locked_scene_is_refused_and_writes_nothing(tmp_path):
+    photos, scene = tmp_path / "photos", tmp_path / "scene"
+    photos.mkdir()
+    for i in range(6):
+        noise_photo(photos / f"{i}.jpg", i, size=(40, 30))
+    holder = subprocess.Popen([sys.executable, "-c", "import sys, time\nfrom radiance.files import folder_lock\n"
+                               f"with folder_lock({str(scene)!r}):\n    print('held', flush=True)\n    time.sleep(60)"],
+                              stdout=subprocess.PIPE, text=True)
+    try:
+        assert holder.stdout.readline().strip() == "held"
+        with pytest.raises(InputError, match="in use by another radiance process"):
+            run_pipeline(options(tmp_path, RunConfig.tiny()))
+        assert [p.name for p in scene.iterdir()] == [".radiance.lock"]  # the holder's lock file only
+    finally:
+        holder.kill()
+        holder.wait()
