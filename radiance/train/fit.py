@@ -35,7 +35,7 @@ from radiance.metrics import psnr, ssim
 from radiance.train.checkpoint import checkpoint_path, latest_epoch, load_checkpoint, restore, save_checkpoint
 from radiance.train.model import Model, Steps
 from radiance.train.optim import background_color, make_optimizer, set_learning_rates
-from radiance.train.rays import TrainRays, training_rays
+from radiance.train.rays import TrainRays, batch_size, training_rays
 from radiance.train.records import EpochTally, FitResult, Metrics, read_metrics, write_metrics
 from radiance.train.registry import build_model, resolve_config
 from radiance.train.run import has_scene, model_at
@@ -104,7 +104,8 @@ def measure(model: Model, opt: Adam, dataset: Dataset, background, epoch: int, e
 @dataclass
 class FitRun:
     """A fit in progress: what it trains, and where it stands. epoch: epochs finished; step: steps taken;
-    elapsed: training seconds before the epoch in progress, whose sums are ``tally``."""
+    elapsed: training seconds before the epoch in progress, whose sums are ``tally``; batch_rays: rays per
+    step (rays.batch_size of the epoch's rays and cfg.fit.batch_rays)."""
 
     model: Model
     opt: Adam
@@ -113,6 +114,7 @@ class FitRun:
     rays: TrainRays
     background: str | tuple[float, float, float]
     steps: Steps
+    batch_rays: int
     run_dir: Path
     epoch: int = 0
     step: int = 0
@@ -147,12 +149,12 @@ class FitRun:
         model, opt, rays, fc = self.model, self.opt, self.rays, self.model.cfg.fit
         perm = mi.UInt32(np.random.default_rng([fc.seed, self.epoch]).permutation(rays.count).astype(np.uint32))
         last_psnr = self.records[-1].psnr if self.records else float("nan")
-        for start in range(self.tally.rays, rays.count, fc.batch_rays):
+        for start in range(self.tally.rays, rays.count, self.batch_rays):
             if stop.signum:
                 return "interrupted"
             t_step = time.perf_counter()
             model.before_step(opt, self.step, self.steps)
-            n = min(fc.batch_rays, rays.count - start)
+            n = min(self.batch_rays, rays.count - start)
             set_learning_rates(opt, model, self.step / self.steps.total)
             loss, out = train_step(model, opt, rays, perm, start, n, self.step, self.background)
             self.step += 1
@@ -229,14 +231,15 @@ def fit(dataset: Dataset, cfg: RunConfig, run_dir: Path, resume: bool = False, p
     model = build_model(cfg, scene)
     background = resolve_background(cfg, scene)
     rays = training_rays(dataset)
-    per_epoch = math.ceil(rays.count / cfg.fit.batch_rays)
+    batch = batch_size(rays.count, cfg.fit.batch_rays)
+    per_epoch = math.ceil(rays.count / batch)
     steps = Steps(per_epoch, per_epoch * cfg.fit.epochs)
     with folder_lock(run_dir), stop_requests() as stop:
         if latest_epoch(run_dir) and not resume:
             raise InputError(f"{run_dir} already holds a fit ({run_dir / 'ckpt'}); continue it with "
                              f"`radiance fit --resume {run_dir}` or choose another --out")
         opt = make_optimizer(model, model.field.initial_params(), background, len(dataset.train))
-        run = FitRun(model, opt, scene, dataset, rays, background, steps, run_dir)
+        run = FitRun(model, opt, scene, dataset, rays, background, steps, batch, run_dir)
         if resume and latest_epoch(run_dir):
             run = resumed(run)
         write_text(run_dir / "config.json", cfg.to_json())
