@@ -47,11 +47,12 @@ def grid_shape(box_min, box_max, res: int) -> tuple[int, int, int]:
     return int(dims[2]), int(dims[1]), int(dims[0])
 
 
-def resample(tensor: mi.TensorXf, shape: tuple[int, int, int]) -> mi.TensorXf:
-    """Trilinear resampling of a (Z, Y, X, C) grid to ``shape`` (cell-centre aligned)."""
+def resample(tensor: mi.TensorXf, shape: tuple[int, int, int], lo=(0.0, 0.0, 0.0), hi=(1.0, 1.0, 1.0)) -> mi.TensorXf:
+    """Trilinear resampling of a (Z, Y, X, C) grid to ``shape`` (cell-centre aligned) over the sub-box
+    [lo, hi] ((x, y, z) corners in the grid's unit cube; the whole grid by default)."""
     channels = tensor.shape[3]
     tex = mi.Texture3f(tensor, use_accel=False)
-    z, y, x = [(np.arange(n) + 0.5) / n for n in shape]
+    z, y, x = [a + (np.arange(n) + 0.5) / n * (b - a) for n, a, b in zip(shape, lo[::-1], hi[::-1])]
     zz, yy, xx = np.meshgrid(z, y, x, indexing="ij")
     p = mi.Point3f(xx.ravel().astype(np.float32), yy.ravel().astype(np.float32), zz.ravel().astype(np.float32))
     values = tex.eval(p)
@@ -133,11 +134,18 @@ class VoxelField:
             self.outer_density_tex.set_tensor(params["outer_density"])
             self.outer_feature_tex.set_tensor(params["outer_features"])
 
-    def upsampled(self, params, res: int) -> dict:
-        """New density/feature tensors resampled to ``res`` cells on the longest axis (also sets self.res)."""
+    def upsampled(self, params, res: int, box=None) -> dict:
+        """New density/feature tensors resampled to ``res`` cells on the longest axis (also sets self.res);
+        with ``box`` ((3,) min and max corners inside the current box, world units) over that box, which
+        becomes the field's (sigma keeps its unit: density_scale and shift do not change)."""
+        lo, hi = np.zeros(3), np.ones(3)
+        if box is not None:
+            extent = self.box_max - self.box_min
+            lo, hi = (np.asarray(box[0]) - self.box_min) / extent, (np.asarray(box[1]) - self.box_min) / extent
+            self.box_min, self.box_max = np.asarray(box[0], np.float64), np.asarray(box[1], np.float64)
         self.res = res
         shape = self.shape
-        out = {"density": resample(params["density"], shape), "features": resample(params["features"], shape)}
+        out = {key: resample(params[key], shape, lo, hi) for key in ("density", "features")}
         self.occupancy = np.ones(shape, dtype=bool)
         self._occ_array = mi.Bool(self.occupancy.ravel())
         return out
@@ -186,17 +194,19 @@ class VoxelField:
         return sigmoid(mi.Array3f(out[0], out[1], out[2]))
 
     # ------------------------------------------------------------ occupancy
+    def cell_alpha(self, params) -> np.ndarray:
+        """(Z, Y, X) opacity of one march step at each cell centre of the density grid."""
+        x = np.asarray(params["density"])[..., 0] + self.shift
+        sigma = (np.maximum(x, 0) + np.log1p(np.exp(-np.abs(x)))) * self.density_scale
+        return 1.0 - np.exp(-sigma * self.step * self.step_ratio)
+
     def update_occupancy(self, params, threshold: float) -> float:
         """Refresh the occupancy grid from the density grid's values at cell centres.
 
         A cell is occupied when the per-step opacity in it or a neighbour (3x3x3 max filter: trilinear
         lookups reach one cell out) reaches ``threshold``. Returns the occupied fraction.
         """
-        step = self.step * self.step_ratio
-        x = np.asarray(params["density"])[..., 0] + self.shift
-        sigma = (np.maximum(x, 0) + np.log1p(np.exp(-np.abs(x)))) * self.density_scale
-        alpha = 1.0 - np.exp(-sigma * step)
-        self.occupancy = maximum_filter(alpha, size=3, mode="nearest") >= threshold
+        self.occupancy = maximum_filter(self.cell_alpha(params), size=3, mode="nearest") >= threshold
         if not self.occupancy.any():  # an untrained (empty) grid: keep marching everywhere
             self.occupancy[:] = True
         self._occ_array = mi.Bool(self.occupancy.ravel())

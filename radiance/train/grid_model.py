@@ -5,7 +5,9 @@ views (uses_ndc); a background grid beyond the box for photos of a real place (o
 one voxel per pixel footprint unless the config says (auto_grid_res). While fitting: the grid grows from
 grid_res_start to grid_res in geometric steps (resolution_schedule), the occupancy grid is refreshed every
 occupancy_every steps after occupancy_start epochs, the box-entropy term is switched on after entropy_start
-of the run, and TV, distortion and entropy terms join the colour loss.
+of the run, and TV, distortion and entropy terms join the colour loss. At the first growth, a world box
+without a background grid shrinks to the cells the coarse grid found occupied, with a margin (shrunk_box),
+so the finer grids spend their cells on the object; the checkpoints' geometry records the box chosen.
 """
 
 from __future__ import annotations
@@ -22,6 +24,9 @@ from radiance.train.model import Steps, decay_scale
 from radiance.train.scene import Scene, scene_box
 
 GRID_KEYS = ("density", "features", "outer_density", "outer_features")
+SHRINK_ALPHA = 0.05  # per-step opacity from which a coarse cell counts as the object's when the box shrinks
+SHRINK_MARGIN = 0.1  # of the occupied region's longest side, added on every side (plus two coarse cells)
+SHRINK_MIN_GAIN = 0.9  # shrink only when the longest side becomes at most this fraction of the box's
 
 
 def outer_resolution(cfg: RunConfig, scene: Scene) -> int:
@@ -68,6 +73,25 @@ def auto_grid_res(scene: Scene, box_min, box_max, space) -> int:
         centre = 0.5 * (np.asarray(box_min) + np.asarray(box_max))
         footprint = float(np.median([np.linalg.norm(c.center - centre) / c.fx for c in scene.cameras]))
     return int(np.clip(round(extent / footprint), 16, AUTO_GRID_RES_MAX))
+
+
+def shrunk_box(field: VoxelField, params) -> tuple[np.ndarray, np.ndarray] | None:
+    """(box_min, box_max) (3,) around the cells whose step opacity reaches SHRINK_ALPHA, widened by
+    SHRINK_MARGIN and two cells and kept inside the field's box; None when nothing is occupied or the
+    box would not get noticeably smaller (SHRINK_MIN_GAIN)."""
+    occupied = field.cell_alpha(params) >= SHRINK_ALPHA
+    if not occupied.any():
+        return None
+    cells = np.array(occupied.shape[::-1], dtype=np.float64)  # (X, Y, Z)
+    cell = (field.box_max - field.box_min) / cells
+    hit = np.nonzero(occupied)[::-1]  # x, y, z indices
+    lo = field.box_min + np.array([h.min() for h in hit]) * cell
+    hi = field.box_min + (np.array([h.max() for h in hit]) + 1) * cell
+    pad = SHRINK_MARGIN * float((hi - lo).max()) + 2 * float(cell.max())
+    lo, hi = np.maximum(lo - pad, field.box_min), np.minimum(hi + pad, field.box_max)
+    if (hi - lo).max() > SHRINK_MIN_GAIN * (field.box_max - field.box_min).max():
+        return None
+    return lo, hi
 
 
 def resolution_schedule(cfg: RunConfig, steps_per_epoch: int) -> dict[int, int]:
@@ -129,8 +153,12 @@ class GridModel:
         if "ndc.ref_from_world" in geometry:
             space = frame.NdcSpace(np.asarray(geometry["ndc.ref_from_world"], np.float64),
                                    float(geometry["ndc.near"]), tuple(float(s) for s in geometry["ndc.scale"]))
-        return cls._over(cfg, geometry["box_min"], geometry["box_max"], space, float(geometry["outer_near"]),
-                         int(geometry["outer_res"]))
+        model = cls._over(cfg, geometry["box_min"], geometry["box_max"], space, float(geometry["outer_near"]),
+                          int(geometry["outer_res"]))
+        if "density_scale" in geometry:  # a shrunk box: sigma keeps the unit of the box it started in
+            model.field.density_scale = float(geometry["density_scale"])
+            model.field.shift = float(geometry["shift"])
+        return model
 
     @classmethod
     def _over(cls, cfg: RunConfig, box_min, box_max, space, outer_near: float, outer_res: int) -> GridModel:
@@ -141,11 +169,13 @@ class GridModel:
         return cls(cfg, field)
 
     def geometry(self) -> dict[str, np.ndarray]:
-        """Box corners (world, or NDC), the background grid's cells per axis and near distance (world), and
-        the NDC space (reference pose, near plane, scale) when there is one."""
+        """Box corners (world, or NDC), the density's unit (density_scale, shift: see VoxelField), the
+        background grid's cells per axis and near distance (world), and the NDC space (reference pose, near
+        plane, scale) when there is one."""
         f = self.field
         out = {"box_min": f.box_min, "box_max": f.box_max, "outer_res": np.array(f.cfg.outer_res),
-               "outer_near": np.array(f.outer_near)}
+               "outer_near": np.array(f.outer_near), "density_scale": np.array(f.density_scale),
+               "shift": np.array(f.shift)}
         if f.ndc is not None:
             out.update({"ndc.ref_from_world": np.asarray(f.ndc.ref_from_world, np.float64),
                         "ndc.near": np.array(f.ndc.near), "ndc.scale": np.array(f.ndc.scale, np.float64)})
@@ -175,11 +205,14 @@ class GridModel:
         return loss
 
     def before_step(self, opt, step: int, steps: Steps) -> None:
-        """Grow the grid where resolution_schedule says (Adam's moments of the resized grids restart) and
-        switch the entropy term on from entropy_start of the run."""
-        res = resolution_schedule(self.cfg, steps.per_epoch).get(step)
+        """Grow the grid where resolution_schedule says (Adam's moments of the resized grids restart), at
+        the first growth over the shrunk box when there is one (can_shrink), and switch the entropy term on
+        from entropy_start of the run."""
+        schedule = resolution_schedule(self.cfg, steps.per_epoch)
+        res = schedule.get(step)
         if res is not None and res != self.field.res:
-            for key, value in self.field.upsampled(opt, res).items():
+            box = shrunk_box(self.field, opt) if self.can_shrink and step == min(schedule) else None
+            for key, value in self.field.upsampled(opt, res, box).items():
                 opt[key] = value
         fc = self.cfg.fit
         self.field.entropy_on = fc.entropy_weight > 0 and step >= fc.entropy_start * steps.total
@@ -189,6 +222,11 @@ class GridModel:
         fc = self.cfg.fit
         if step >= fc.occupancy_start * steps.per_epoch and step % fc.occupancy_every == 0:
             self.field.update_occupancy(opt, fc.occupancy_threshold)
+
+    @property
+    def can_shrink(self) -> bool:
+        """Whether the box may shrink to the object: a world box with nothing modelled beyond it."""
+        return self.field.ndc is None and not self.field.outer
 
     @property
     def grid_res(self) -> int:
