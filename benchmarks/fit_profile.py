@@ -57,7 +57,9 @@ def main() -> None:
     print(f"{per_step:.3f} s/step, {n / per_step:.0f} rays/s; per ray: {out.n_density / n:.1f} density samples, "
           f"{out.n_color / n:.1f} colour samples; occupied {field.occupancy.mean():.3f}; grid {field.res}")
     total = sum(k.get("execution_time", 0.0) for k in history) / args.steps
-    print(f"kernels per step {len(history) / args.steps:.0f}, kernel time {total:.0f} ms/step; largest:")
+    print(f"{out.n_density / per_step / 1e6:.2f} M density samples/s (forward + backward + Adam)")
+    print(f"kernels per step {len(history) / args.steps:.0f}, kernel time {total:.0f} ms/step, outside Dr.Jit's "
+          f"kernels (tracing, Python, launches, the decoder's BLAS) {1e3 * per_step - total:.0f} ms/step; largest:")
     for k in sorted(history, key=lambda k: -k.get("execution_time", 0.0))[:6]:
         print(f"  {k.get('execution_time', 0.0):7.1f} ms  {k.get('size')} lanes  {k.get('operation_count')} ops")
     print_thresholds(field, rays, n)

@@ -1,7 +1,9 @@
-"""Fit scene (1) `table` at 200x200 (100 training + 25 held-out views) and print speed and quality.
+"""Fit a synth scene (default `table`) at 200x200 (100 training + 25 held-out views); print speed and quality.
 
-Prints held-out PSNR after each epoch with the training wall time, the time to first reach 25, 28 and
-30 dB, training rays and samples per second, and peak memory. Usage:
+Prints the cores' sgemm rate (numpy 262144x64 @ 64x64: the machine's speed today, to set the figures
+beside), held-out PSNR after each epoch with the training wall time, the time to first reach 25, 28, 30
+and 32 dB, the PSNR at the end of the schedule against the targets (30 dB within 300 s, >= 32 dB at the
+end, <= 15 min of training), training rays and samples per second, and peak memory. Usage:
 
     .venv/bin/python benchmarks/fit_speed.py [--epochs 20] [--data out/bench/table200] [--preset default]
 """
@@ -31,8 +33,22 @@ def parse() -> argparse.Namespace:
     return p.parse_args()
 
 
+def sgemm_gflops(repeats: int = 10) -> float:
+    """numpy (OpenBLAS) float32 262144x64 @ 64x64 rate, GFLOP/s."""
+    import numpy as np
+
+    a = np.random.default_rng(0).random((262144, 64), dtype=np.float32)
+    b = np.random.default_rng(1).random((64, 64), dtype=np.float32)
+    a @ b
+    t0 = time.perf_counter()
+    for _ in range(repeats):
+        a @ b
+    return 2 * 262144 * 64 * 64 * repeats / (time.perf_counter() - t0) / 1e9
+
+
 def main() -> int:
     args = parse()
+    print(f"cores today: numpy sgemm 262144x64 @ 64x64 at {sgemm_gflops():.0f} GFLOP/s (quiet machine: 93-127)")
     data, run = Path(args.data), Path(args.run)
     if not (data / "manifest.json").is_file():
         t0 = time.perf_counter()
@@ -53,9 +69,14 @@ def main() -> int:
     for r in records:
         print(f"{r.epoch:5d}  {r.psnr:8.2f}  {r.ssim:.4f}  {r.elapsed_s:7.1f}  {r.rays_per_s:8.0f}  "
               f"{r.samples_per_s:9.0f}  {r.grid_res}")
-    for target in (25, 28, 30):
+    for target in (25, 28, 30, 32):
         hit = next((r for r in records if r.psnr >= target), None)
         print(f"time to {target} dB: " + (f"{hit.elapsed_s:.1f} s (epoch {hit.epoch})" if hit else "not reached"))
+    last = records[-1]
+    hit30 = next((r.elapsed_s for r in records if r.psnr >= 30), None)
+    print(f"end of schedule: {last.psnr:.2f} dB after {last.elapsed_s:.1f} s of training; targets: 30 dB within "
+          f"300 s {'met' if hit30 is not None and hit30 <= 300 else 'not met'}, >= 32 dB at the end "
+          f"{'met' if last.psnr >= 32 else 'not met'}, schedule <= 900 s {'met' if last.elapsed_s <= 900 else 'not met'}")
     peak_gib = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 2**20
     print(f"wall time with per-epoch evaluation: {wall:.1f} s; peak memory {peak_gib:.2f} GiB")
     return 0
