@@ -117,6 +117,11 @@ def test_video_refusals_are_one_line(tmp_path):
     write_video(beside, [np.asarray(p) for p in checkerboards(6)])
     assert video.frames_from_video(beside, tmp_path / "s5", 80).total == 6
     assert sorted(p.name for p in (tmp_path / "s5").iterdir()) == ["clip.mp4", "colmap", "frames"]
+    from radiance.poses import check_scene  # what `radiance run` checks before any stage
+
+    assert check_scene(clip, tmp_path / "s6") is False and not (tmp_path / "s6").exists()
+    with pytest.raises(InputError, match="radiance did not write it"):
+        check_scene(clip, tmp_path / "s3")
     (tmp_path / "notes.txt").write_text("x")
     from radiance.poses import list_photo_files
 
