@@ -172,6 +172,7 @@ def test_hemisphere_rig_changes_with_seed():
     assert not np.allclose(a[0], b[0])
 
 
+@pytest.mark.slow
 def test_scenes_fit_their_bounding_boxes():
     assert len(SCENES) >= 3
     for spec in SCENES.values():  # a room's walls (its surroundings) lie outside the box on purpose

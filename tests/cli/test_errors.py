@@ -54,6 +54,7 @@ def test_bad_values_are_one_line_exit_2_and_write_nothing(argv, message, tmp_pat
     assert sorted(p.name for p in tmp_path.iterdir()) == ["DATA"]
 
 
+@pytest.mark.slow
 def test_fit_into_a_folder_root_cannot_write_is_refused_before_the_fit(data, capsys):
     folder = unwritable()
     if folder is None:
@@ -120,6 +121,7 @@ def test_interrupted_exits_with_the_shells_status(signum, status, monkeypatch, c
     assert capsys.readouterr().err.strip() == "radiance info: interrupted"
 
 
+@pytest.mark.slow
 def test_ctrl_c_during_synth_is_one_line_and_130(tmp_path):
     cmd = [sys.executable, "-m", "radiance.cli", "synth", "table", str(tmp_path / "ds"), "--views", "64",
            "--res", "64"]

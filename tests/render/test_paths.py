@@ -96,6 +96,7 @@ def two_keyframes(dataset) -> tuple[Camera, Camera]:
     return tuple(Camera(look_at(e, centre, ups), 10, 10, 12, 8, 24, 16) for e in (eye0, eye1))
 
 
+@pytest.mark.slow
 def test_camera_path_json_renders_n_frames_from_its_first_to_its_last_camera(data, run, tmp_path, capsys):
     dataset = load_dataset(data)
     a, b = two_keyframes(dataset)
@@ -148,6 +149,7 @@ def test_bad_camera_path_files_are_refused_in_one_line(tmp_path, change, words):
     assert "\n" not in message and str(file) in message and words in message, message
 
 
+@pytest.mark.slow
 def test_render_refuses_a_bad_camera_path_before_rendering(run, tmp_path, capsys):
     before = sorted(p.name for p in (run / "render").iterdir()) if (run / "render").exists() else None
     (tmp_path / "broken.json").write_text("{ not json")
@@ -180,6 +182,7 @@ def test_the_cameras_path_runs_through_every_photo_in_name_order(data):
     assert steps.max() < 0.1 * spacing  # smooth: no jumps between frames
 
 
+@pytest.mark.slow
 def test_render_along_the_cameras(run, tmp_path, capsys):
     import shutil
 

@@ -63,6 +63,7 @@ def comparison(data, tmp_path_factory):  # noqa: F811
     return out
 
 
+@pytest.mark.slow  # the module's fit and render
 def test_report_has_every_section_with_the_runs_own_numbers(rendered, report):
     page = _Page(report.read_text())
     assert page.h2 == ["Summary", "Capture", "Poses", "Training", "Results"]  # no comparison, no COLMAP: left out
@@ -87,6 +88,7 @@ def test_report_has_every_section_with_the_runs_own_numbers(rendered, report):
     assert not [p for p in report.parent.iterdir() if p.name.startswith(".")]  # no temporary left behind
 
 
+@pytest.mark.slow  # the module's fit and render
 def test_comparison_report_shows_compares_tables_and_figures(comparison):
     page = (comparison / "report.html").read_text()
     assert _Page(page).h2 == ["Summary", "Capture", "Poses", "Training", "Comparison"]  # the runs were never rendered
@@ -101,6 +103,7 @@ def test_comparison_report_shows_compares_tables_and_figures(comparison):
     assert all((comparison / src).is_file() for src in images)
 
 
+@pytest.mark.slow  # the module's fit and render
 def test_missing_pieces_are_left_out(rendered, tmp_path):
     bare = tmp_path / "bare"
     shutil.copytree(rendered, bare, ignore=shutil.ignore_patterns("render", "ckpt"))  # fitted, never rendered
@@ -115,6 +118,7 @@ def test_missing_pieces_are_left_out(rendered, tmp_path):
     assert ".gif" not in text and "Held-out views" not in text
 
 
+@pytest.mark.slow  # the module's fit and render
 def test_bad_input_is_one_line_and_writes_nothing(rendered, tmp_path, capsys):
     no_metrics = tmp_path / "no_metrics"
     no_metrics.mkdir()
@@ -138,6 +142,7 @@ def _error_line(capsys) -> str:
     return err[0]
 
 
+@pytest.mark.slow  # the module's fit and render
 def test_report_replaces_only_files_it_wrote(rendered, tmp_path, capsys):
     out, md, files = tmp_path / "notes.html", tmp_path / "notes.md", tmp_path / "notes_files"
     command = ["report", str(rendered), "--out", str(out)]
@@ -168,6 +173,7 @@ def test_report_replaces_only_files_it_wrote(rendered, tmp_path, capsys):
     assert (files / "mine.png").read_bytes() == b"not the report's" and out.read_text() == before
 
 
+@pytest.mark.slow  # the module's fit and render
 def test_user_page_of_the_same_name_is_kept(rendered, tmp_path, capsys):
     out = tmp_path / "index.html"
     out.write_text("<!DOCTYPE html>\n<html><body>my page</body></html>\n")
@@ -187,6 +193,7 @@ def _can_mount_tmpfs() -> bool:
 
 @pytest.mark.skipif(not _can_mount_tmpfs(), reason="no unshare -rm here (user and mount namespaces) to mount a "
                                                    "tiny disk")
+@pytest.mark.slow  # the module's fit and render
 def test_full_disk_is_one_line_and_leaves_nothing(rendered, tmp_path):
     # A 32 KiB tmpfs, mounted in a namespace that ends with the command: the first image does not fit.
     disk = tmp_path / "disk"
@@ -202,6 +209,7 @@ def test_full_disk_is_one_line_and_leaves_nothing(rendered, tmp_path):
 
 
 @pytest.mark.skipif(not Path("/sys").is_dir(), reason="no /sys on this system")
+@pytest.mark.slow  # the module's fit and render
 def test_out_where_no_file_can_be_made_is_one_line(rendered, capsys):
     # os.access says yes to root under /sys, where creating a file still fails: the probe file finds out.
     out = Path("/sys/radiance-report-test/report.html")

@@ -68,6 +68,7 @@ def test_upsampled_over_the_shrunk_box_keeps_sigma_and_features_where_they_were(
     assert np.allclose(np.asarray(field.sigma(p))[inside], before_sigma[inside], rtol=1e-3)
 
 
+@pytest.mark.slow
 def test_fit_records_the_shrunk_box_and_a_restored_run_renders_with_it(data, tmp_path, monkeypatch):
     """With a loose box (the table's own, doubled) the tiny fit (grid 16 -> 32 at epoch 2) shrinks it around
     what its coarse grid holds; open_run takes the box from the checkpoint, and its render of the held-out

@@ -1,5 +1,7 @@
 """The batch size suits the dataset: a small dataset's epoch still takes enough optimizer steps."""
 
+import pytest
+
 from radiance.cli import main
 from radiance.train.checkpoint import checkpoint_path, load_checkpoint
 from radiance.train.rays import MIN_BATCH_RAYS, MIN_STEPS_PER_EPOCH, batch_size
@@ -16,6 +18,7 @@ def test_batch_size_clamps_between_floor_and_setting():
         assert -(-rays // b) >= min(MIN_STEPS_PER_EPOCH, -(-rays // MIN_BATCH_RAYS))
 
 
+@pytest.mark.slow
 def test_small_dataset_fit_takes_floor_sized_steps(data, tmp_path):
     """8 photos of 32x32 (8192 rays) under the default 16384-ray setting: 8 steps of 1024 rays per epoch,
     where the setting alone made one step."""
