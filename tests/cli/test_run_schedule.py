@@ -103,3 +103,23 @@ def test_a_second_run_on_a_locked_scene_is_refused_and_writes_nothing(tmp_path):
     finally:
         holder.kill()
         holder.wait()
+
+
+def test_fit_prints_its_masks_and_plan_after_the_scene_frame(data, tmp_path, capsys):
+    from radiance.data import load_dataset
+
+    dataset = load_dataset(data)
+    masks = tmp_path / "masks"
+    masks.mkdir()
+    for name in dataset.names:  # every pixel object: the photos are fitted as they are
+        Image.new("L", (dataset.width, dataset.height), 255).save(masks / f"{name.rsplit('.', 1)[0]}.png")
+    assert main(["fit", str(data), "--out", str(tmp_path / "run"), "--preset", "tiny", "--epochs", "1",
+                 "--masks", str(masks), "--no-progress"]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    k = next(i for i, line in enumerate(lines) if line.startswith("scene frame: "))
+    assert lines[k + 1] == "masks: <stem>.png per photo"
+    n_train, n = len(dataset.train), len(dataset.names)
+    rays = n_train * dataset.width * dataset.height
+    plan = next(line for line in lines if line.startswith("plan: "))
+    assert plan.startswith(f"plan: {n_train} training images of {n} at {dataset.width}x{dataset.height} px, "
+                           f"{rays:,} rays per epoch, 1 epoch: about ")
