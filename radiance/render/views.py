@@ -12,7 +12,7 @@ import numpy as np
 
 from radiance.images import depth_colors, error_image, srgb_to_linear, to_uint8, write_exr, write_png
 from radiance.metrics import psnr, ssim
-from radiance.render.paths import path_cameras
+from radiance.render.paths import path_cameras, path_fps
 from radiance.render.video import write_animation
 
 
@@ -69,7 +69,7 @@ def render_run(run_dir, epoch: int | None = None, orbit: bool = True, frames: in
                 cams = path_cameras(run.scene, path, field.center, n_frames, cfg.render.orbit_res)
                 images = [to_uint8(render_image(field, cam, background, cfg.render.chunk_rays)[0])
                           for cam in tqdm(cams, desc="orbit", disable=not progress)]
-                write_animation(tmp / "orbit.gif", images)
+                write_animation(tmp / "orbit.gif", images, path_fps(path))
             shutil.rmtree(old, ignore_errors=True)
             if out.exists():
                 out.rename(old)  # swap by renames: a failure never leaves a half-written render/
