@@ -144,15 +144,18 @@ def test_a_signal_stops_the_fit_at_a_step_and_resume_finishes_it_as_if_uninterru
 
 def test_a_second_fit_into_a_folder_in_use_is_refused(data, tmp_path):
     out, log = tmp_path / "run", tmp_path / "first.log"
-    first = start_fit(data, out, log, "--epochs", "2")
+    first = start_fit(data, out, log, "--epochs", "1000")  # still running when the second comes, however fast
     wait_for_steps(first, log, 1)
     second = subprocess.run([sys.executable, "-m", "radiance.cli", "fit", str(data), "--out", str(out), "--preset",
                              "tiny", "--epochs", "2", "--no-progress"], capture_output=True, text=True)
     errors = [line for line in second.stderr.splitlines() if ": error: " in line]
+    assert first.poll() is None, "the first fit ended before the second started; the test proves nothing"
     assert second.returncode == 2 and len(errors) == 1 and "in use" in errors[0], second.stderr
     assert "Traceback" not in second.stderr
-    assert first.wait(timeout=600) == 0  # the first fit goes on undisturbed, and the folder holds it
-    assert [r.epoch for r in read_metrics(out)] == [1, 2] and latest_epoch(out) == 2
+    first.send_signal(signal.SIGINT)  # the first fit went on undisturbed, and the folder holds what it did
+    assert first.wait(timeout=600) == 130
+    records = read_metrics(out)
+    assert records and latest_epoch(out) == records[-1].epoch
 
 
 def test_resume_after_a_kill_matches_the_uninterrupted_run(data, whole, tmp_path):
