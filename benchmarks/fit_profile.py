@@ -48,21 +48,59 @@ def main() -> None:
         step(i)
     dr.set_flag(dr.JitFlag.KernelHistory, True)
     dr.kernel_history()
+    blas = BlasClock(dr)
     t0 = time.perf_counter()
     for i in range(2, 2 + args.steps):
         out = step(i)
     per_step = (time.perf_counter() - t0) / args.steps
-    history = dr.kernel_history()
+    history = blas.kernels + dr.kernel_history()
+    blas.stop()
     dr.set_flag(dr.JitFlag.KernelHistory, False)
     print(f"{per_step:.3f} s/step, {n / per_step:.0f} rays/s; per ray: {out.n_density / n:.1f} density samples, "
           f"{out.n_color / n:.1f} colour samples; occupied {field.occupancy.mean():.3f}; grid {field.res}")
     total = sum(k.get("execution_time", 0.0) for k in history) / args.steps
+    blas_ms = 1e3 * blas.seconds / args.steps
+    host = 1e3 * per_step - total - blas_ms
     print(f"{out.n_density / per_step / 1e6:.2f} M density samples/s (forward + backward + Adam)")
-    print(f"kernels per step {len(history) / args.steps:.0f}, kernel time {total:.0f} ms/step, outside Dr.Jit's "
-          f"kernels (tracing, Python, launches, the decoder's BLAS) {1e3 * per_step - total:.0f} ms/step; largest:")
+    print(f"kernels per step {len(history) / args.steps:.0f}, kernel time {total:.0f} ms/step, decoder BLAS "
+          f"{blas_ms:.0f} ms/step, host (tracing, Python, launches) {host:.0f} ms/step = "
+          f"{100 * host / (1e3 * per_step):.0f}% of the step; largest kernels:")
     for k in sorted(history, key=lambda k: -k.get("execution_time", 0.0))[:6]:
         print(f"  {k.get('execution_time', 0.0):7.1f} ms  {k.get('size')} lanes  {k.get('operation_count')} ops")
     print_thresholds(field, rays, n)
+
+
+class BlasClock:
+    """Wraps the BLAS decoder's passes (field.mlp._BlasMLP) to time their numpy work: each pass's wall time
+    less the Dr.Jit kernels it launched (read from the kernel history, kept in ``kernels``)."""
+
+    def __init__(self, dr):
+        from radiance.field.mlp import _BlasMLP
+
+        self.dr, self.cls, self.seconds, self.kernels = dr, _BlasMLP, 0.0, []
+        self.saved = {"eval": _BlasMLP.eval, "backward": _BlasMLP.backward}
+        clock, fwd, bwd = self, _BlasMLP.eval, _BlasMLP.backward
+
+        def eval(self, params, inputs, shapes, needs_grad, backward, workspace):  # Dr.Jit reads the names
+            return clock.timed(fwd, self, params, inputs, shapes, needs_grad, backward, workspace)
+
+        def backward(self):
+            return clock.timed(bwd, self)
+
+        _BlasMLP.eval, _BlasMLP.backward = eval, backward
+
+    def timed(self, method, *args):
+        self.kernels += self.dr.kernel_history()
+        t0 = time.perf_counter()
+        result = method(*args)
+        inside = self.dr.kernel_history()
+        self.kernels += inside
+        self.seconds += time.perf_counter() - t0 - sum(k.get("execution_time", 0.0) for k in inside) / 1e3
+        return result
+
+    def stop(self) -> None:
+        for name, method in self.saved.items():
+            setattr(self.cls, name, method)
 
 
 def print_thresholds(field, rays, n: int) -> None:

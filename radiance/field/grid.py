@@ -5,7 +5,10 @@ cube of the box (Dr.Jit texture convention). Density is activated after interpol
 sigma = softplus(raw + shift) * density_scale (1 / world unit), as in DVGO: interpolating the raw value
 and then activating gives sharp surfaces inside a cell. ``shift`` makes an untrained grid almost empty
 (opacity ``alpha_init`` per march step). Colour = sigmoid(MLP(features, PE(view direction))).
-The optimizer owns the parameters; ``load`` hands them to the field before each render.
+The optimizer owns the parameters; ``load`` hands them to the field before each render. Lookups are
+field.cells' trilinear blends of the flat grids; while training under an optimizer that updates the grids
+sparsely (one with a ``touched`` record, train.optim.SparseAdam), they go through the cells the batch
+touches (field.cells.TouchedCells), so gradients and updates never pass over the rest of the grid.
 
 Background (cfg.outer_res > 0): space outside the box is contracted into a shell around it, as in
 mip-NeRF 360 and DVGO v2 (x = (p - centre) / half-extent; where m = max|x_i| > 1, x -> (2 - 1/m) x / m, so
@@ -32,12 +35,14 @@ import numpy as np
 from scipy.ndimage import maximum_filter
 
 from radiance.config import FieldConfig
+from radiance.field.cells import Corners, TouchedCells, blend, corners
 from radiance.field.encoding import positional_encoding
 from radiance.field.mlp import MLP
 from radiance.field.volume import (RayOutput, binary_entropy, composite_weights, distortion, march, march_unbounded,
                              ndc_rays, ray_sum, sigmoid, softplus, world_t)
 
 MLP_KEY = "mlp.weights"
+GRID_KEYS = ("density", "features", "outer_density", "outer_features")  # updated sparsely while training
 
 
 def grid_shape(box_min, box_max, res: int) -> tuple[int, int, int]:
@@ -88,8 +93,6 @@ class VoxelField:
         self.mlp = MLP(cfg.features + 3 + 6 * cfg.view_freqs, cfg.hidden, cfg.layers, 3, seed=seed)
         self.mlp_weights = self.mlp.initial
         shape = self.shape
-        self.density_tex = mi.Texture3f(dr.zeros(mi.TensorXf, (*shape, 1)), use_accel=False)
-        self.feature_tex = mi.Texture3f(dr.zeros(mi.TensorXf, (*shape, cfg.features)), use_accel=False)
         self.occupancy = np.ones(shape, dtype=bool)
         self._occ_array = mi.Bool(self.occupancy.ravel())
         # background: outer grid over the contracted shell, sampled from outer_near (world units) outwards
@@ -97,10 +100,10 @@ class VoxelField:
         self.outer_near = outer_near if outer_near > 0 else 0.05 * extent
         self.outer_shift = math.log(math.expm1(-math.log(1 - cfg.alpha_init)))
         outer_shape = (cfg.outer_res,) * 3 if self.outer else (2, 2, 2)
-        self.outer_density_tex = mi.Texture3f(dr.zeros(mi.TensorXf, (*outer_shape, 1)), use_accel=False)
-        self.outer_feature_tex = mi.Texture3f(dr.zeros(mi.TensorXf, (*outer_shape, cfg.features)), use_accel=False)
         self.outer_occupancy = np.ones(outer_shape, dtype=bool)
         self._outer_occ_array = mi.Bool(self.outer_occupancy.ravel())
+        self.params: dict = self.initial_params()  # the values rendered (load)
+        self.touched: TouchedCells | None = None  # where a training render records the cells it looks up
 
     @property
     def shape(self) -> tuple[int, int, int]:
@@ -118,21 +121,32 @@ class VoxelField:
         return float((self.box_max - self.box_min).max()) / self.res
 
     def initial_params(self) -> dict:
-        """Parameters for the optimizer: density (Z, Y, X, 1), features (Z, Y, X, C), MLP weights."""
-        params = {"density": self.density_tex.tensor(), "features": self.feature_tex.tensor(),
-                  MLP_KEY: self.mlp.initial}
+        """Parameters for the optimizer: density (Z, Y, X, 1), features (Z, Y, X, C), MLP weights; with a
+        background grid also outer_density and outer_features (outer_res^3 cells)."""
+        c = self.cfg.features
+        params = {"density": dr.zeros(mi.TensorXf, (*self.shape, 1)),
+                  "features": dr.zeros(mi.TensorXf, (*self.shape, c)), MLP_KEY: self.mlp.initial}
         if self.outer:
-            params.update(outer_density=self.outer_density_tex.tensor(), outer_features=self.outer_feature_tex.tensor())
+            n = self.cfg.outer_res
+            params.update(outer_density=dr.zeros(mi.TensorXf, (n, n, n, 1)),
+                          outer_features=dr.zeros(mi.TensorXf, (n, n, n, c)))
         return params
 
     def load(self, params) -> None:
-        """Take the current parameter values (from the optimizer) for the next render."""
-        self.density_tex.set_tensor(params["density"])
-        self.feature_tex.set_tensor(params["features"])
+        """Take the current parameter values (the optimizer, or a dict of arrays) for the next render. The
+        field keeps the mapping, not the arrays: an optimizer updates its grids in place."""
+        self.params = params
         self.mlp_weights = params[MLP_KEY]
-        if self.outer:
-            self.outer_density_tex.set_tensor(params["outer_density"])
-            self.outer_feature_tex.set_tensor(params["outer_features"])
+        self.touched = getattr(params, "touched", None)
+
+    def _lookup(self, key: str, c: Corners) -> list[mi.Float]:
+        """Trilinear lookups of grid ``key`` at corners c: through the touched cells while training (the
+        loaded optimizer records them and gradients are on), else straight from the grid."""
+        grid = self.params[key]
+        channels = grid.shape[3]
+        if self.touched is not None and dr.grad_enabled(self.mlp_weights):
+            return self.touched.lookup(key, grid.array, channels, c)
+        return blend(grid.array, channels, c)
 
     def upsampled(self, params, res: int, box=None) -> dict:
         """New density/feature tensors resampled to ``res`` cells on the longest axis (also sets self.res);
@@ -172,23 +186,27 @@ class VoxelField:
 
     def sigma(self, p: mi.Point3f) -> mi.Float:
         """Density (1 / world unit) at world points."""
-        raw = self.density_tex.eval(self.unit(p))[0]
+        raw = self._lookup("density", corners(self.unit(p), self.shape))[0]
         return softplus(raw + self.shift) * self.density_scale
 
-    def outer_tau(self, p: mi.Point3f, active: mi.Bool) -> mi.Float:
-        """Optical depth of the outer samples at world points p (where active)."""
-        raw = self.outer_density_tex.eval(self.outer_unit(p), active)[0]
+    def outer_tau(self, p: mi.Point3f) -> mi.Float:
+        """Optical depth of outer samples at world points p (outside the box)."""
+        raw = self._lookup("outer_density", corners(self.outer_unit(p), self.outer_occupancy.shape))[0]
         return softplus(raw + self.outer_shift)
+
+    def features(self, p: mi.Point3f, outer: mi.Bool | None = None) -> list[mi.Float]:
+        """The feature vectors (C Floats) at world points; ``outer`` marks points whose features come from
+        the outer grid (each point is looked up in both grids, its own chosen)."""
+        inner = self._lookup("features", corners(self.unit(p), self.shape))
+        if outer is None:
+            return inner
+        far = self._lookup("outer_features", corners(self.outer_unit(p), self.outer_occupancy.shape))
+        return [dr.select(outer, b, a) for a, b in zip(inner, far)]
 
     def color(self, p: mi.Point3f, d: mi.Array3f, outer: mi.Bool | None = None) -> mi.Array3f:
         """Colour (sRGB-encoded, [0, 1]) at world points seen along unit directions d; ``outer`` marks
         points decoded from the outer grid's features."""
-        if outer is None:
-            feats = self.feature_tex.eval(self.unit(p))
-        else:
-            inner = self.feature_tex.eval(self.unit(p), ~outer)
-            far = self.outer_feature_tex.eval(self.outer_unit(p), outer)
-            feats = [dr.select(outer, b, a) for a, b in zip(inner, far)]
+        feats = self.features(p, outer)
         view = positional_encoding([d.x, d.y, d.z], self.cfg.view_freqs, interleaved=True)
         out = self.mlp(self.mlp_weights, [*feats, *view])
         return sigmoid(mi.Array3f(out[0], out[1], out[2]))
@@ -247,10 +265,12 @@ class VoxelField:
         d = dr.gather(mi.Array3f, dirs, s.ray)
         p = dr.gather(mi.Array3f, origins, s.ray) + s.t * d
         if self.outer:
-            tau = dr.select(s.outer, self.outer_tau(p, s.outer), self.sigma(p) * step)
+            tau = dr.select(s.outer, self.outer_tau(p), self.sigma(p) * step)
         else:
             tau = self.sigma(p) * step
+        dr.eval(tau)  # once: each kernel that reads it would otherwise repeat the lookups
         w = composite_weights(s.ray, tau, n_rays)
+        dr.eval(w)
         opacity = ray_sum(w, s.ray, n_rays)
         depth = ray_sum(w * s.t, s.ray, n_rays)
         if self.ndc is not None:  # the mean NDC distance, in world units (a mean of world t would let the
@@ -289,15 +309,24 @@ class VoxelField:
         return distortion(s.ray, 1.0 - self.outer_near / t, w, interval, n_rays)
 
     def tv_loss(self, params) -> mi.Float:
-        """Mean squared difference between neighbouring cells of the density grid (total variation)."""
+        """Total variation of the density grid: the mean over cells and axes of the squared difference to
+        the next cell. In a training step, the cells the step looked up (field.cells) against their six
+        neighbours instead, which pulls each of them as the whole sum would, and visits no other cell."""
         z, y, x = self.shape
         flat = params["density"].array
-        idx = dr.arange(mi.UInt32, z * y * x)
+        touched = self.touched.by_key.get("density") if self.touched is not None else None
+        if touched is None:
+            idx, values, sides, valid = dr.arange(mi.UInt32, z * y * x), flat, (1,), True
+        else:
+            idx, values, sides = touched.cells, touched.values, (1, -1)
+            valid = dr.arange(mi.UInt32, dr.width(idx)) < dr.opaque(mi.UInt32, touched.count)
         ix, iy, iz = idx % x, (idx // x) % y, idx // (x * y)
         total = mi.Float(0.0)
-        for offset, inside in ((1, ix + 1 < x), (x, iy + 1 < y), (x * y, iz + 1 < z)):
-            diff = dr.gather(mi.Float, flat, idx + offset, inside) - flat
-            total += dr.sum(dr.select(inside, dr.square(diff), 0.0))
+        for offset, i, n in ((1, ix, x), (x, iy, y), (x * y, iz, z)):
+            for side in sides:
+                inside = valid & (i + 1 < n if side > 0 else i > 0)
+                other = dr.gather(mi.Float, flat, mi.UInt32(mi.Int32(idx) + side * offset), inside)
+                total += dr.sum(dr.select(inside, dr.square(other - values), 0.0))
         return total / (3 * z * y * x)
 
     # ------------------------------------------------------------ checkpoints

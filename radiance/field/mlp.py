@@ -42,7 +42,8 @@ class MLP:
         """Outputs (out_dim Floats of width N) for ``inputs`` (in_dim Floats of width N)."""
         if self.blas:
             needs_grad = [dr.grad_enabled(v) for v in inputs]
-            return dr.custom(_BlasMLP, params, list(inputs), self.shapes, needs_grad, self.workspace)
+            backward = dr.grad_enabled(params) or any(needs_grad)
+            return dr.custom(_BlasMLP, params, list(inputs), self.shapes, needs_grad, backward, self.workspace)
         h = nn.CoopVec(*inputs)
         linears = [m for m in self.net.layers if isinstance(m, nn.Linear)]
         for i, m in enumerate(linears):
@@ -62,21 +63,27 @@ def _forward(layers, x: np.ndarray) -> list[np.ndarray]:
 
 
 class _BlasMLP(ReverseOnlyOp):
-    """The MLP's passes as numpy matrix products on (features, N) matrices, block by block; the
-    backward pass recomputes each block's activations (cheaper than storing them)."""
+    """The MLP's passes as numpy matrix products on (features, N) matrices, block by block. The forward
+    pass keeps the hidden activations (in the workspace) when gradients will be asked for, so the
+    backward pass does not recompute them (a quarter of its products)."""
 
     label = "BLAS MLP"
 
-    def eval(self, params, inputs, shapes, needs_grad, workspace):
+    def eval(self, params, inputs, shapes, needs_grad, backward, workspace):
         self.shapes, self.needs_grad, self.ws = shapes, needs_grad, workspace
         workspace.owner = self
         self.width = n = max(dr.width(v) for v in inputs)
         self.buf = np.array(params)  # a copy: the buffer may change before backward runs
         self.x = read_rows(inputs, workspace.get("x", len(inputs), n))
         layers = layer_views(self.buf, shapes)
+        rows = [shape[1] for shape in shapes[:-1]]
+        self.hidden = [workspace.get(f"h{i}", r, n) for i, r in enumerate(rows)] if backward else []
         out = aligned_rows(shapes[-1][1], n)
         for j in range(0, n, CHUNK):
-            out[:, j:j + CHUNK] = _forward(layers, self.x[:, j:j + CHUNK])[-1]
+            acts = _forward(layers, self.x[:, j:j + CHUNK])
+            for kept, act in zip(self.hidden, acts[1:-1]):
+                kept[:, j:j + CHUNK] = act
+            out[:, j:j + CHUNK] = acts[-1]
         return [mi.Float(row) for row in out]
 
     def backward(self):
@@ -92,7 +99,7 @@ class _BlasMLP(ReverseOnlyOp):
         gx = aligned_rows(len(rows), n)
         w_rows = layers[0][0][:, rows].T.copy()
         for j in range(0, n, CHUNK):
-            acts = _forward(layers, self.x[:, j:j + CHUNK])
+            acts = [self.x[:, j:j + CHUNK], *(h[:, j:j + CHUNK] for h in self.hidden)]
             g = g_out[:, j:j + CHUNK]
             for i in reversed(range(len(layers))):
                 accumulate(grad_layers[i], g, acts[i])

@@ -73,20 +73,37 @@ def march(origins, dirs, box_min, box_max, step: float, max_samples: int, jitter
         occupied: function Point3f -> Bool, the occupancy test.
     Returns the kept samples, compacted, in ray order.
     """
-    n_rays = dr.width(origins)
     t_in, t_out = ray_box(origins, dirs, box_min, box_max)
-    idx = dr.arange(mi.UInt32, n_rays * max_samples)
-    ray = idx // max_samples
-    t = dr.gather(mi.Float, t_in, ray) + (mi.Float(idx - ray * max_samples) + dr.gather(mi.Float, jitter, ray)) * step
+    # each ray's samples k = 0, 1, ... at t_in + (k + jitter) step < t_out, laid out ray after ray
+    count = mi.UInt32(dr.clip(dr.ceil((t_out - t_in) / step - jitter), 0, max_samples))
+    ray, k = _lanes(count)
+    if dr.width(ray) == 0:
+        return Samples(ray=mi.UInt32(), t=mi.Float())
+    t = dr.gather(mi.Float, t_in, ray) + (mi.Float(k) + dr.gather(mi.Float, jitter, ray)) * step
     p = dr.gather(mi.Array3f, origins, ray) + t * dr.gather(mi.Array3f, dirs, ray)
-    keep = (t < dr.gather(mi.Float, t_out, ray)) & occupied(p)
-    sel = dr.compress(keep)
+    sel = dr.compress((t < dr.gather(mi.Float, t_out, ray)) & occupied(p))
     if dr.width(sel) == 0:
         return Samples(ray=mi.UInt32(), t=mi.Float())
-    # Recompute t from the kept indices rather than gathering it: t above is never materialised.
-    ray = sel // max_samples
-    t = dr.gather(mi.Float, t_in, ray) + (mi.Float(sel - ray * max_samples) + dr.gather(mi.Float, jitter, ray)) * step
+    ray, k = dr.gather(mi.UInt32, ray, sel), dr.gather(mi.UInt32, k, sel)
+    t = dr.gather(mi.Float, t_in, ray) + (mi.Float(k) + dr.gather(mi.Float, jitter, ray)) * step
     return Samples(ray=ray, t=t)
+
+
+def _lanes(count: mi.UInt32) -> tuple[mi.UInt32, mi.UInt32]:
+    """One lane per (ray, k < count[ray]), ray by ray: each lane's ray and k (UInt32s, evaluated). Only the
+    samples inside each ray's chord get a lane (the rays x longest-chord layout spent most lanes outside)."""
+    start = dr.prefix_sum(count)  # exclusive
+    total = int(dr.sum(count)[0])
+    if total == 0:
+        return mi.UInt32(), mi.UInt32()
+    rays = dr.compress(count > 0)
+    first = dr.zeros(mi.UInt32, total)
+    dr.scatter(first, 1, dr.gather(mi.UInt32, start, rays))  # 1 at each ray's first lane
+    ray = dr.gather(mi.UInt32, rays, dr.cumsum(first) - 1)
+    dr.eval(ray)
+    k = dr.arange(mi.UInt32, total) - dr.gather(mi.UInt32, start, ray)
+    dr.eval(k)
+    return ray, k
 
 
 def march_unbounded(origins, dirs, box_min, box_max, step: float, max_inner: int, n_outer: int,

@@ -19,11 +19,10 @@ import numpy as np
 from radiance import frame
 from radiance.config import AUTO_DISTORTION, AUTO_ENTROPY, AUTO_GRID_RES_MAX, AUTO_START_FRACTION, RunConfig
 from radiance.errors import InputError
-from radiance.field.grid import MLP_KEY, VoxelField
+from radiance.field.grid import GRID_KEYS, MLP_KEY, VoxelField
 from radiance.train.model import Steps, decay_scale
 from radiance.train.scene import Scene, scene_box
 
-GRID_KEYS = ("density", "features", "outer_density", "outer_features")
 SHRINK_ALPHA = 0.05  # per-step opacity from which a coarse cell counts as the object's when the box shrinks
 SHRINK_MARGIN = 0.1  # of the occupied region's longest side, added on every side (plus two coarse cells)
 SHRINK_MIN_GAIN = 0.9  # shrink only when the longest side becomes at most this fraction of the box's
@@ -108,6 +107,8 @@ def resolution_schedule(cfg: RunConfig, steps_per_epoch: int) -> dict[int, int]:
 
 class GridModel:
     """A VoxelField and its training rules (see the module docstring)."""
+
+    sparse_keys = GRID_KEYS  # updated only where a batch looks them up (train.optim.SparseAdam)
 
     def __init__(self, cfg: RunConfig, field: VoxelField):
         self.cfg = cfg

@@ -40,7 +40,9 @@ def decay_scale(fit: FitConfig, progress: float) -> float:
 
 
 class Model(Protocol):
-    """A field and the rules for fitting it; ``cfg`` is the (resolved) run config it was built with."""
+    """A field and the rules for fitting it; ``cfg`` is the (resolved) run config it was built with. A
+    model may also name ``sparse_keys``: parameters its field looks up through the optimizer's record of
+    touched cells, updated only there (train.optim.SparseAdam); all others get Dr.Jit's dense Adam."""
 
     cfg: RunConfig
     field: Field

@@ -2,6 +2,11 @@
 exposure), its learning rates, the background colour it holds, and the one adapter that reads and writes
 Adam's moments.
 
+A model's grids (Model.sparse_keys) are updated sparsely (SparseAdam): a training render records the
+cells it looked up (field.cells.TouchedCells, ``opt.touched``), and each step updates the values and
+moments of those cells alone, in place, with the step's bias correction (as a lazy Adam does). Cells no
+batch touches keep their values and moments; the dense Adam would only have decayed their momentum.
+
 Dr.Jit keeps each parameter's Adam state in a private tuple, ``opt.state[key] = (value, promoted, lr,
 (t, m, v, v_max))``: t the UInt32 step count, m and v the first and second moment estimates (flat arrays
 of the parameter's size), v_max AMSGrad's (None here). adam_moments / set_adam_moments are the only code
@@ -17,6 +22,7 @@ import mitsuba as mi
 import numpy as np
 from drjit.opt import Adam
 
+from radiance.field.cells import TouchedCells, packet
 from radiance.field.volume import sigmoid
 from radiance.train.model import Model, decay_scale
 
@@ -32,10 +38,74 @@ class Moments:
     v: np.ndarray
 
 
+class SparseAdam(Adam):
+    """Dr.Jit's Adam, except for the parameters named in ``sparse``: those are held without gradients, and a
+    step updates only the entries the step's lookups recorded in ``touched``. Their state has Adam's
+    layout (value, promoted, lr, (t, m, v, None)), so checkpoints and the moment adapter read them alike."""
+
+    def __init__(self, lr: float, sparse: tuple[str, ...] = ()):
+        self.sparse = frozenset(sparse)
+        self.touched = TouchedCells()
+        super().__init__(lr=lr)
+
+    def __setitem__(self, key: str, value) -> None:
+        super().__setitem__(key, value)
+        if key in self.sparse:  # held detached (the render differentiates gathered copies: touched) and
+            # in memory of its own, as the steps write into it (an array from numpy may share numpy's)
+            entry = self.state[key]
+            flat = dr.detach(entry[0]).array
+            own = type(entry[0])(flat * dr.opaque(type(flat), 1.0), entry[0].shape)  # a copy Dr.Jit cannot elide
+            dr.eval(own)
+            self.state[key] = (own, *entry[1:])
+
+    def step(self, **kwargs) -> None:
+        """Adam's step on the dense parameters, then the sparse update of the touched entries; one eval."""
+        held = {key: self.state.pop(key) for key in self.sparse if key in self.state}
+        try:
+            super().step(eval=False)
+        finally:
+            self.state.update(held)
+        for key in held:
+            self._sparse_step(key)
+        self.touched.by_key.clear()
+        dr.eval()
+
+    def _sparse_step(self, key: str) -> None:
+        value, promoted, lr, (t, m, v, v_max) = self.state[key]
+        t = t + 1
+        self.state[key] = (value, promoted, lr, (t, m, v, v_max))
+        touched = self.touched.by_key.get(key)
+        if touched is None:  # the batch missed this grid
+            return
+        width = packet(touched.channels)
+        kind = mi.Vector4f if width == 4 else mi.Float
+        per_cell = touched.channels // width
+        rows = dr.arange(mi.UInt32, dr.width(touched.values) // width)  # the touched values, a packet each
+        active = rows < dr.opaque(mi.UInt32, touched.count * per_cell)
+        at = dr.gather(mi.UInt32, touched.cells, rows // per_cell, active) * per_cell + rows % per_cell
+        grad = dr.gather(kind, dr.grad(touched.values), rows, active)
+        m_new = dr.lerp(grad, dr.gather(kind, m, at, active), self.beta_1)
+        v_new = dr.lerp(dr.square(grad), dr.gather(kind, v, at, active), self.beta_2)
+        tf = mi.Float64(t)
+        debias = dr.sqrt(1 - dr.power(mi.Float64(self.beta_2), tf)) / (1 - dr.power(mi.Float64(self.beta_1), tf))
+        rate = dr.opaque(mi.Float, self.lr if lr is None else lr)  # changes every step: never a literal
+        scale = -mi.Float(debias) * rate
+        dr.make_opaque(scale)  # one value, computed once rather than in every lane
+        x_new = dr.fma(m_new * dr.rsqrt(v_new + self.epsilon ** 2), scale,
+                       dr.gather(kind, dr.detach(touched.values), rows, active))
+        # evaluated before the scatters: a scatter into an array that a pending read still holds copies it
+        dr.eval(at, m_new, v_new, x_new)
+        dr.scatter(m, m_new, at, active)
+        dr.scatter(v, v_new, at, active)
+        dr.scatter(value.array, x_new, at, active)
+
+
 def make_optimizer(model: Model, params: dict, background, n_photos: int = 0) -> Adam:
-    """Adam over the field's parameters, plus the learned background colour and, with cfg.fit.exposure,
-    a log-scale and offset (3 + 3 floats) per training photo (n_photos)."""
-    opt = Adam(lr=model.cfg.fit.lr_mlp)
+    """Adam over the field's parameters (its grids, Model.sparse_keys, updated sparsely: SparseAdam), plus
+    the learned background colour and, with cfg.fit.exposure, a log-scale and offset (3 + 3 floats) per
+    training photo (n_photos)."""
+    sparse = tuple(key for key in getattr(model, "sparse_keys", ()) if key in params)
+    opt = SparseAdam(lr=model.cfg.fit.lr_mlp, sparse=sparse)
     for key, value in params.items():
         opt[key] = value
     if background == "learned":

@@ -53,7 +53,7 @@ def test_upsampled_over_the_shrunk_box_keeps_sigma_and_features_where_they_were(
     p = mi.Point3f(*(pts.T.astype(np.float32)))
     field.load(params)
     before_sigma = np.asarray(field.sigma(p))
-    before_feats = np.stack([np.asarray(v) for v in field.feature_tex.eval(field.unit(p))])
+    before_feats = np.stack([np.asarray(v) for v in field.features(p)])
     scale, shift = field.density_scale, field.shift
     new = field.upsampled(params, 64, (lo, hi))
     assert np.allclose(field.box_min, lo) and np.allclose(field.box_max, hi)
@@ -61,7 +61,7 @@ def test_upsampled_over_the_shrunk_box_keeps_sigma_and_features_where_they_were(
     assert new["density"].shape[:3] == field.shape and max(field.shape) == 64
     params.update(new)
     field.load(params)
-    after_feats = np.stack([np.asarray(v) for v in field.feature_tex.eval(field.unit(p))])
+    after_feats = np.stack([np.asarray(v) for v in field.features(p)])
     # a 2x finer trilinear resampling of a trilinear field agrees to within the coarse grid's variation
     assert np.mean(np.abs(after_feats - before_feats)) < 0.1
     inside = np.all((pts > 0.05) & (pts < 0.45), axis=1)  # well inside the blob: the same density

@@ -1,0 +1,136 @@
+"""Trilinear lookups in flat voxel grids, and the cells a training batch touches.
+
+A grid is a flat Float of (Z, Y, X, C) values at cell centres, row-major; a lookup at a point of the
+unit cube blends the 8 nearest cell centres, clamped at the border (Dr.Jit's texture convention).
+
+Training updates only what a batch touched. ``TouchedCells.lookup`` finds the distinct cells under a
+batch's lookups (no pass over the rest of the grid: each corner writes its lane number into a persistent
+``owner`` array, and the lane that reads its own number back keeps the cell), gathers their values into
+a small Float with gradients on, and looks the samples up in it. Backpropagation then fills a gradient
+of those K x C values only, and the optimizer (train.optim.SparseAdam) updates those entries alone:
+no dense gradient is allocated, and no Adam pass runs over empty space.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import drjit as dr
+import mitsuba as mi
+
+
+@dataclass
+class Corners:
+    """The 8 cells under each lookup: flat cell indices and trilinear weights (8 UInt32s, 8 Floats)."""
+
+    index: list[mi.UInt32]
+    weight: list[mi.Float]
+
+
+def corners(u: mi.Point3f, shape: tuple[int, int, int]) -> Corners:
+    """The cells around unit-cube points u in a (Z, Y, X) grid, cell-centred and clamped."""
+    axes = []
+    for coord, n in zip((u.x, u.y, u.z), shape[::-1]):
+        x = dr.clip(coord, 0.0, 1.0) * n - 0.5
+        lo = dr.floor(x)
+        frac = x - lo
+        i0 = mi.UInt32(dr.clip(mi.Int32(lo), 0, n - 1))
+        i1 = mi.UInt32(dr.clip(mi.Int32(lo) + 1, 0, n - 1))
+        axes.append(((i0, 1.0 - frac), (i1, frac)))
+    _, ny, nx = shape
+    index, weight = [], []
+    for iz, wz in axes[2]:
+        for iy, wy in axes[1]:
+            for ix, wx in axes[0]:
+                index.append((iz * ny + iy) * nx + ix)
+                weight.append(wz * wy * wx)
+    return Corners(index, weight)
+
+
+def packet(channels: int) -> int:
+    """Channels gathered at once: 4 (one vector load and, backwards, one vector scatter) where they divide."""
+    return 4 if channels % 4 == 0 else 1
+
+
+def blend(values: mi.Float, channels: int, c: Corners, mode=dr.ReduceMode.Auto) -> list[mi.Float]:
+    """Trilinear lookups of a flat (cells, channels) Float at the corners ``c`` (one Float per channel);
+    ``mode``: how backpropagation adds into ``values`` (dr.gather's)."""
+    width = packet(channels)
+    kind = mi.Vector4f if width == 4 else mi.Float
+    per_cell = channels // width
+    out = [kind(0.0)] * per_cell
+    for idx, w in zip(c.index, c.weight):
+        base = idx * per_cell
+        for j in range(per_cell):
+            out[j] = dr.fma(w, dr.gather(kind, values, base + j, mode=mode), out[j])
+    return [v for group in out for v in group] if width == 4 else out
+
+
+@dataclass
+class Touched:
+    """What one lookup of a training step touched: ``cells`` (UInt32 (capacity,)) the distinct cells, the
+    first ``count`` valid; ``values`` (Float (capacity x channels,)) their values, gradients on, laid out
+    as the grid's rows. The capacity only grows (kernels that scatter into ``values`` bake its size)."""
+
+    cells: mi.UInt32
+    count: int
+    channels: int
+    values: mi.Float
+
+
+@dataclass
+class TouchedCells:
+    """The grids' cells touched in the step in progress, by parameter name (filled by lookups, read and
+    cleared by the optimizer); one persistent ``owner`` array per grid size and a capacity per name."""
+
+    by_key: dict[str, Touched] = field(default_factory=dict)
+    owners: dict[int, mi.UInt32] = field(default_factory=dict)
+    capacity: dict[str, int] = field(default_factory=dict)
+
+    def lookup(self, key: str, grid: mi.Float, channels: int, c: Corners) -> list[mi.Float]:
+        """Trilinear lookups (as ``blend``) of parameter ``key``'s flat grid, differentiable through the
+        touched cells' values only, recorded under ``key`` (one lookup per key and step)."""
+        if key in self.by_key:
+            raise RuntimeError(f"{key} was looked up twice in one step; look it up once, at all points")
+        cells = dr.width(grid) // channels
+        owner = self.owners.get(cells)
+        if owner is None:
+            owner = self.owners[cells] = dr.zeros(mi.UInt32, cells)
+        flat = _concat(c.index)
+        lane = dr.arange(mi.UInt32, dr.width(flat))
+        dr.scatter(owner, lane, flat)  # the writes to a cell race; one lane wins
+        dr.eval(owner)
+        unique = dr.gather(mi.UInt32, flat, dr.compress(dr.gather(mi.UInt32, owner, flat) == lane))
+        count = dr.width(unique)
+        dr.scatter(owner, dr.arange(mi.UInt32, count), unique)  # owner[cell] = the cell's slot
+        dr.eval(owner)
+        local = Corners([dr.gather(mi.UInt32, owner, idx) for idx in c.index], c.weight)
+        capacity = max(self.capacity.get(key, 0), count)
+        if capacity > self.capacity.get(key, 0):
+            capacity = self.capacity[key] = -(-int(count * 1.25) // 4096) * 4096
+        slots = dr.arange(mi.UInt32, capacity)
+        valid = slots < dr.opaque(mi.UInt32, count)
+        cells_all = dr.gather(mi.UInt32, unique, slots, valid)
+        width = packet(channels)
+        kind = mi.Vector4f if width == 4 else mi.Float
+        rows = dr.arange(mi.UInt32, capacity * (channels // width))
+        per_cell = channels // width
+        row_valid = rows < dr.opaque(mi.UInt32, count * per_cell)
+        values = dr.zeros(mi.Float, capacity * channels)
+        dr.scatter(values, dr.gather(kind, grid, dr.gather(mi.UInt32, cells_all, rows // per_cell) * per_cell
+                                     + rows % per_cell, row_valid), rows, row_valid)
+        dr.eval(cells_all, values)
+        dr.enable_grad(values)
+        self.by_key[key] = Touched(cells_all, count, channels, values)
+        # Expand: each thread adds into its own copy of the (small) values, then the copies are summed
+        return blend(values, channels, local, mode=dr.ReduceMode.Expand)
+
+
+def _concat(arrays: list[mi.UInt32]) -> mi.UInt32:
+    """The arrays one after another (equal widths)."""
+    n = dr.width(arrays[0])
+    out = dr.empty(mi.UInt32, n * len(arrays))
+    base = dr.arange(mi.UInt32, n)
+    for k, a in enumerate(arrays):
+        dr.scatter(out, a, base + dr.opaque(mi.UInt32, k * n))  # opaque: the width changes every step
+    return out
