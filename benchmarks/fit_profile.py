@@ -3,7 +3,7 @@
 Prints seconds per step, density and colour samples per ray, the occupied fraction, the most expensive
 kernels (Dr.Jit's kernel history) and how many colour samples each weight threshold would keep.
 
-    .venv/bin/python benchmarks/fit_profile.py out/bench/fit_speed [--batch-rays 16384] [--steps 4]
+    .venv/bin/python benchmarks/fit_profile.py out/bench/fit_speed [--batch-rays 4096] [--steps 4]
 """
 
 from __future__ import annotations
@@ -19,7 +19,7 @@ from radiance import backend
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("run")
-    p.add_argument("--batch-rays", type=int, default=16384)
+    p.add_argument("--batch-rays", type=int, default=4096)
     p.add_argument("--steps", type=int, default=4)
     args = p.parse_args()
     backend.use_variant("cpu")

@@ -1,7 +1,8 @@
 """Fit a synth scene (default `table`) at 200x200 (100 training + 25 held-out views); print speed and quality.
 
 Prints the cores' sgemm rate (numpy 262144x64 @ 64x64: the machine's speed today, to set the figures
-beside), held-out PSNR after each epoch with the training wall time, the time to first reach 25, 28, 30
+beside), held-out PSNR every --eval-every steps and after each epoch with the training time (evaluations
+not counted), the time to first reach 25, 28, 30
 and 32 dB, the PSNR at the end of the schedule against the targets (30 dB within 300 s, >= 32 dB at the
 end, <= 15 min of training), training rays and samples per second, and peak memory. Usage:
 
@@ -27,6 +28,9 @@ def parse() -> argparse.Namespace:
     p.add_argument("--scene", default="table")
     p.add_argument("--epochs", type=int, default=20)
     p.add_argument("--preset", default="default", choices=["default", "tiny"])
+    p.add_argument("--eval-every", type=int, default=150,
+                   help="steps between held-out evaluations inside an epoch, for the times to 25-32 dB (0: at "
+                        "epoch ends only; evaluations are not counted as training time)")
     p.add_argument("--grid-res", type=int, default=160,
                    help="final grid (default 160, what the README's figures used; 0: the fit's own choice, "
                         "one voxel per pixel footprint, 147 here)")
@@ -59,26 +63,28 @@ def main() -> int:
     t0 = time.perf_counter()
     grid = ["--grid-res", str(args.grid_res)] if args.grid_res > 0 and args.preset == "default" else []
     if radiance(["fit", str(data), "--out", str(run), "--epochs", str(args.epochs), "--preset", args.preset,
-                 "--no-progress", *grid]):
+                 "--no-progress", "--eval-every", str(args.eval_every), *grid]):
         return 1
     wall = time.perf_counter() - t0
     from radiance.train.records import read_metrics
 
     records = read_metrics(run)
-    print("\nepoch  psnr(dB)  ssim    train_s  rays/s    samples/s  grid")
+    print("\nepoch  psnr(dB)  ssim    train_s  rays/s    samples/s  grid")  # fractions: evaluations within an epoch
     for r in records:
-        print(f"{r.epoch:5d}  {r.psnr:8.2f}  {r.ssim:.4f}  {r.elapsed_s:7.1f}  {r.rays_per_s:8.0f}  "
+        at = r.epoch - 1 + r.epoch_fraction
+        print(f"{at:5.2f}  {r.psnr:8.2f}  {r.ssim:.4f}  {r.elapsed_s:7.1f}  {r.rays_per_s:8.0f}  "
               f"{r.samples_per_s:9.0f}  {r.grid_res}")
     for target in (25, 28, 30, 32):
         hit = next((r for r in records if r.psnr >= target), None)
-        print(f"time to {target} dB: " + (f"{hit.elapsed_s:.1f} s (epoch {hit.epoch})" if hit else "not reached"))
+        print(f"time to {target} dB: " + (f"{hit.elapsed_s:.1f} s (epoch {hit.epoch - 1 + hit.epoch_fraction:.2f})"
+                                          if hit else "not reached"))
     last = records[-1]
     hit30 = next((r.elapsed_s for r in records if r.psnr >= 30), None)
     print(f"end of schedule: {last.psnr:.2f} dB after {last.elapsed_s:.1f} s of training; targets: 30 dB within "
           f"300 s {'met' if hit30 is not None and hit30 <= 300 else 'not met'}, >= 32 dB at the end "
           f"{'met' if last.psnr >= 32 else 'not met'}, schedule <= 900 s {'met' if last.elapsed_s <= 900 else 'not met'}")
     peak_gib = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 2**20
-    print(f"wall time with per-epoch evaluation: {wall:.1f} s; peak memory {peak_gib:.2f} GiB")
+    print(f"wall time with the evaluations: {wall:.1f} s; peak memory {peak_gib:.2f} GiB")
     return 0
 
 

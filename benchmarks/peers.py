@@ -37,7 +37,11 @@ def parse() -> argparse.Namespace:
     p.add_argument("--minutes", type=float, default=5.0, help="training budget of the grid and of Mitsuba's")
     p.add_argument("--nerf-minutes", type=float, default=10.0, help="training budget of the MLP NeRF")
     p.add_argument("--out", default="out/bench/peers", help="folder of the three runs (replaced)")
-    p.add_argument("--eval-every", type=int, default=40, help="grid: steps between held-out evaluations")
+    p.add_argument("--eval-every", type=int, default=150, help="grid: steps between held-out evaluations")
+    p.add_argument("--passes", type=int, default=3, help="Mitsuba: passes over the rays per resolution stage "
+                                                         "(3: the schedule the issue measured, 4 stages x 3)")
+    p.add_argument("--keep", action="store_true", help="keep the runs OUT already holds (each system's "
+                                                       "metrics.json) and run only the missing ones")
     return p.parse_args()
 
 
@@ -113,15 +117,23 @@ def main() -> int:
     data, out = Path(args.data), Path(args.out)
     if not (data / "transforms_train.json").is_file():
         sys.exit(f"{data}: no transforms_train.json; render one with `radiance synth table {data} --res 200`")
-    shutil.rmtree(out, ignore_errors=True)
-    out.mkdir(parents=True)
+    if not args.keep:
+        shutil.rmtree(out, ignore_errors=True)
+    out.mkdir(parents=True, exist_ok=True)
     py = sys.executable
     fit = [py, "-m", "radiance.cli", "fit", str(data), "--no-progress"]
-    run([*fit, "--out", str(out / "grid"), "--budget", str(args.minutes), "--eval-every", str(args.eval_every)],
-        "radiance grid")
-    run([py, args.mitsuba, str(data), str(out / "mitsuba"), "--downscale", "1", "--budget", str(args.minutes)],
-        "Mitsuba's reconstruction")
-    run([*fit, "--out", str(out / "nerf"), "--model", "nerf", "--budget", str(args.nerf_minutes)], "MLP NeRF")
+    runs = {"grid": ([*fit, "--out", str(out / "grid"), "--budget", str(args.minutes), "--eval-every",
+                      str(args.eval_every)], "radiance grid"),
+            "mitsuba": ([py, args.mitsuba, str(data), str(out / "mitsuba"), "--downscale", "1", "--passes",
+                         str(args.passes), "--budget", str(args.minutes)], "Mitsuba's reconstruction"),
+            "nerf": ([*fit, "--out", str(out / "nerf"), "--model", "nerf", "--budget", str(args.nerf_minutes)],
+                     "MLP NeRF")}
+    for name, (cmd, label) in runs.items():
+        if args.keep and (out / name / "metrics.json").is_file():
+            print(f"== {label}: kept {out / name}")
+            continue
+        shutil.rmtree(out / name, ignore_errors=True)
+        run(cmd, label)
 
     grid, grid_rays, grid_samples = radiance_curve(out / "grid")
     nerf, nerf_rays, _ = radiance_curve(out / "nerf")

@@ -38,6 +38,9 @@ class FieldConfig:
         small = empty). Keep it above FitConfig.weight_threshold, or no sample reaches the colour MLP.
     outer_res: -1 (the default) is auto: 64 for photos, 0 for datasets with a known background colour
         such as synth renders; outer_samples: the background grid's samples per ray.
+    box: the region the fit chose to model, box_min then box_max (6 world-space floats), recorded when
+        the box shrinks to the object after the coarse stage (None: the scene box). A record: the
+        checkpoints' geometry is what places the grid when a run is resumed or rendered.
     """
 
     grid_res: int = setting(0, "final voxels along the box's longest axis", parse=positive_int, model="grid",
@@ -53,6 +56,7 @@ class FieldConfig:
                                  "walls, room); 0 = none", parse=whole_number, model="grid",
                              default_text="64 for photos, 0 for renders with a known background")
     outer_samples: int = internal(64)
+    box: tuple[float, ...] | None = internal(None)
     ndc: str = setting("auto", "model the scene in normalized device coordinates, samples linear in disparity "
                                "out to infinity (forward-facing captures, as LLFF); auto: on when every camera "
                                "looks one way and the dataset has near/far bounds", choices=("auto", "on", "off"),
@@ -77,7 +81,7 @@ class FitConfig:
     """
 
     epochs: int = setting(20, "epochs to train (on --resume: the new total)", parse=positive_int, on_resume=True)
-    batch_rays: int = setting(16384, "rays per step", parse=positive_int)
+    batch_rays: int = setting(4096, "rays per step", parse=positive_int)
     lr_grid: float = internal(0.1)
     lr_mlp: float = internal(1e-3)
     lr_decay: float = internal(0.1)

@@ -9,10 +9,12 @@ from __future__ import annotations
 
 import errno
 import json
+import queue
 import re
 import shutil
 import subprocess
 import sys
+import threading
 from pathlib import Path
 
 from radiance.errors import StageError
@@ -32,6 +34,7 @@ GLOG_PREFIX = re.compile(r"^[IWEF]\d+ [\d:.]+ +\d+ \S+\] ")
 # what COLMAP, SQLite and Python print when a write finds the disk full
 DISK_FULL_SIGNS = ("No space left on device", "disk is full", "Disk quota exceeded", "out of disk space")
 NEARLY_FULL_BYTES = 1 << 20  # a stage that failed with less free space than this ran out of it
+STALL_SECONDS = 20.0  # a child silent this long on a full disk is stuck (COLMAP's undistorter waits forever)
 
 
 def run_stage(stage: str, args: dict, work: Path, total: int) -> dict:
@@ -64,8 +67,9 @@ def run_stage(stage: str, args: dict, work: Path, total: int) -> dict:
 def _follow(cmd: list[str], log_path: Path, stage: str, total: int, bar) -> tuple[int, list[str], bool]:
     """Run ``cmd``, appending its output to ``log_path`` and showing progress on ``bar``.
 
-    Returns (exit code, its last 5 lines, whether a line said the disk is full). A log that cannot be
-    written (a full disk) stops the child and raises the one-line InputError."""
+    Returns (exit code, its last 5 lines, whether the disk filled up: a line said so, or the child fell
+    silent for STALL_SECONDS with the disk full, and was stopped). A log that cannot be written (a full
+    disk) stops the child and raises the one-line InputError."""
     try:
         log = open(log_path, "a", buffering=1)  # line-buffered: a full disk shows at the line, not at close
     except OSError as exc:
@@ -79,7 +83,12 @@ def _follow(cmd: list[str], log_path: Path, stage: str, total: int, bar) -> tupl
     disk_full = False
     try:
         log.write(f"==== {stage}\n")
-        for line in proc.stdout:
+        for line in _lines(proc.stdout):
+            if line is None:  # silent for STALL_SECONDS
+                if shutil.disk_usage(log_path.parent).free < NEARLY_FULL_BYTES:
+                    proc.kill()
+                    return proc.wait(), tail, True
+                continue
             log.write(line)
             tail = (tail + [line.rstrip()])[-5:]
             disk_full = disk_full or any(s in line for s in DISK_FULL_SIGNS)
@@ -96,6 +105,31 @@ def _follow(cmd: list[str], log_path: Path, stage: str, total: int, bar) -> tupl
             log.close()
         except OSError:
             pass  # line buffering leaves only the rest of a failed write to flush, and that is reported
+
+
+def _lines(stream):
+    """The lines of ``stream`` as they come, and None after every STALL_SECONDS without one (read by a
+    thread, so the caller can look at the disk while the child is silent)."""
+    lines: queue.Queue = queue.Queue()
+
+    def read():
+        try:
+            for line in stream:
+                lines.put(line)
+        except (OSError, ValueError):  # the caller closed the stream (the child was stopped)
+            pass
+        lines.put("")
+
+    threading.Thread(target=read, daemon=True).start()
+    while True:
+        try:
+            line = lines.get(timeout=STALL_SECONDS)
+        except queue.Empty:
+            yield None
+            continue
+        if line == "":
+            return
+        yield line
 
 
 def _show(stage: str, line: str, total: int, bar) -> None:

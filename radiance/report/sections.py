@@ -113,6 +113,11 @@ def poses_section(run: RunFiles, data, poses: PosesFiles | None) -> Section | No
         synth = (root / "manifest.json").is_file()
         rows.append(("modelled box", " .. ".join("(" + ", ".join(f"{v:.3g}" for v in c) + ")" for c in data.bbox)
                      + (" (manifest.json)" if synth else " (the scene frame's)")))
+    chosen = (run.config.get("field") or {}).get("box")
+    if chosen:
+        rows.append(("box the fit chose", " .. ".join("(" + ", ".join(f"{v:.3g}" for v in c) + ")"
+                                                      for c in (chosen[:3], chosen[3:]))
+                     + " (shrunk to the object after the coarse stage; config.json)"))
     if not rows:
         return None
     return Section("Poses", (Table(("", ""), tuple(rows)),))

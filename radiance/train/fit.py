@@ -183,6 +183,7 @@ class FitRun:
         # epoch's sums), and never a record of an epoch that has no checkpoint.
         save_checkpoint(checkpoint_path(self.run_dir, self.epoch), self.model, self.opt, self.epoch, self.step,
                         self.elapsed, self.tally, self.scene)
+        write_text(self.run_dir / "config.json", self.model.cfg.to_json())  # with what the model chose (its box)
         self.records.append(r)
         write_metrics(self.run_dir, self.records)
         self.tally = EpochTally()

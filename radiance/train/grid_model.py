@@ -215,6 +215,9 @@ class GridModel:
             box = shrunk_box(self.field, opt) if self.can_shrink and step == min(schedule) else None
             for key, value in self.field.upsampled(opt, res, box).items():
                 opt[key] = value
+            if box is not None:  # recorded in the config the fit saves (config.json)
+                chosen = tuple(float(v) for v in (*box[0], *box[1]))
+                self.cfg = replace(self.cfg, field=replace(self.cfg.field, box=chosen))
         fc = self.cfg.fit
         self.field.entropy_on = fc.entropy_weight > 0 and step >= fc.entropy_start * steps.total
 

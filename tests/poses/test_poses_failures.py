@@ -9,6 +9,7 @@ import json
 import shutil
 import subprocess
 import sys
+import time
 from dataclasses import replace
 from pathlib import Path
 
@@ -126,6 +127,21 @@ def test_full_disk_in_a_colmap_stage_ends_in_one_line_and_leaves_no_trace(small_
     assert_disk_full(info.value, small_disk)
     assert leftovers(scene) == [] and dangling_records(scene) == []
     assert load_sparse_model(scene / "sparse" / "0").names == sorted(p.name for p in (scene / "images").iterdir())
+
+
+def test_a_stage_child_silent_on_a_full_disk_is_stopped_and_one_on_a_free_disk_waited_for(small_disk, monkeypatch):
+    """COLMAP's undistorter can wait forever once a write fails on a full disk: the runner stops a child
+    that stays silent for STALL_SECONDS while the disk is full, and reports the full disk."""
+    from radiance.poses import stage_runner
+
+    monkeypatch.setattr(stage_runner, "STALL_SECONDS", 0.5)
+    quiet = [sys.executable, "-c", "import time; print('started', flush=True); time.sleep(3)"]
+    assert stage_runner._follow(quiet, small_disk / "log.txt", "undistort", 1, None)[::2] == (0, False)
+    fill(small_disk, 50_000)
+    stuck = [sys.executable, "-c", "import time; print('started', flush=True); time.sleep(600)"]
+    t0 = time.monotonic()
+    rc, tail, disk_full = stage_runner._follow(stuck, small_disk / "log.txt", "undistort", 1, None)
+    assert disk_full and rc != 0 and tail == ["started"] and time.monotonic() - t0 < 60
 
 
 def test_full_disk_while_writing_the_dataset_keeps_old_or_new_never_half(small_disk, tmp_path):

@@ -71,9 +71,10 @@ def test_upsampled_over_the_shrunk_box_keeps_sigma_and_features_where_they_were(
 @pytest.mark.slow
 def test_fit_records_the_shrunk_box_and_a_restored_run_renders_with_it(data, tmp_path, monkeypatch):
     """With a loose box (the table's own, doubled) the tiny fit (grid 16 -> 32 at epoch 2) shrinks it around
-    what its coarse grid holds; open_run takes the box from the checkpoint, and its render of the held-out
-    views scores the PSNR the fit recorded. Two epochs of 8 photos at 32x32 leave a haze of step opacity
-    up to ~0.06 and the object's cells at ~0.1, so the test raises the occupancy level to 0.08."""
+    what its coarse grid holds, recorded in config.json; open_run takes the box from the checkpoint, and its
+    render of the held-out views scores the PSNR the fit recorded. Two epochs of 8 photos at 32x32 leave a
+    haze of step opacity up to ~0.06 and the object's cells at ~0.1, so the test raises the occupancy level
+    to 0.08."""
     monkeypatch.setattr(grid_model, "SHRINK_ALPHA", 0.08)
     loose = tmp_path / "loose"
     shutil.copytree(data, loose)
@@ -88,6 +89,7 @@ def test_fit_records_the_shrunk_box_and_a_restored_run_renders_with_it(data, tmp
     assert np.allclose(load_checkpoint(checkpoint_path(out, 2))["geometry.box_min"], ds.bbox[0])  # coarse
     assert np.all(box_min >= ds.bbox[0]) and np.all(box_max <= ds.bbox[1])
     assert (box_max - box_min).max() <= grid_model.SHRINK_MIN_GAIN * (ds.bbox[1] - ds.bbox[0]).max()
+    assert np.allclose(cfg.field.box, [*box_min, *box_max])  # config.json records the box chosen
     restored = open_run(out)
     field = restored.model.field
     assert np.allclose(field.box_min, box_min) and np.allclose(field.box_max, box_max)

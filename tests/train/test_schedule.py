@@ -20,8 +20,8 @@ def test_batch_size_clamps_between_floor_and_setting():
 
 @pytest.mark.slow
 def test_small_dataset_fit_takes_floor_sized_steps(data, tmp_path):
-    """8 photos of 32x32 (8192 rays) under the default 16384-ray setting: 8 steps of 1024 rays per epoch,
-    where the setting alone made one step."""
+    """8 photos of 32x32 (8192 rays) under the default 4096-ray setting: 8 steps of 1024 rays per epoch,
+    where the setting alone made two."""
     out = tmp_path / "run"
     assert main(["fit", str(data), "--out", str(out), "--epochs", "2", "--grid-res", "16", "--no-progress"]) == 0
     state = load_checkpoint(checkpoint_path(out, 2))
