@@ -47,23 +47,22 @@ def corners(u: mi.Point3f, shape: tuple[int, int, int]) -> Corners:
     return Corners(index, weight)
 
 
-def packet(channels: int) -> int:
-    """Channels gathered at once: 4 (one vector load and, backwards, one vector scatter) where they divide."""
-    return 4 if channels % 4 == 0 else 1
+def packet(channels: int):
+    """(type, packets per cell) of a grid of ``channels`` channels: channels are gathered 4 at a time (one
+    vector load and, backwards, one vector scatter) where 4 divides them, else one at a time."""
+    return (mi.Vector4f, channels // 4) if channels % 4 == 0 else (mi.Float, channels)
 
 
 def blend(values: mi.Float, channels: int, c: Corners, mode=dr.ReduceMode.Auto) -> list[mi.Float]:
     """Trilinear lookups of a flat (cells, channels) Float at the corners ``c`` (one Float per channel);
     ``mode``: how backpropagation adds into ``values`` (dr.gather's)."""
-    width = packet(channels)
-    kind = mi.Vector4f if width == 4 else mi.Float
-    per_cell = channels // width
+    kind, per_cell = packet(channels)
     out = [kind(0.0)] * per_cell
     for idx, w in zip(c.index, c.weight):
         base = idx * per_cell
         for j in range(per_cell):
             out[j] = dr.fma(w, dr.gather(kind, values, base + j, mode=mode), out[j])
-    return [v for group in out for v in group] if width == 4 else out
+    return [v for group in out for v in group] if kind is mi.Vector4f else out
 
 
 @dataclass
@@ -105,16 +104,13 @@ class TouchedCells:
         dr.scatter(owner, dr.arange(mi.UInt32, count), unique)  # owner[cell] = the cell's slot
         dr.eval(owner)
         local = Corners([dr.gather(mi.UInt32, owner, idx) for idx in c.index], c.weight)
-        capacity = max(self.capacity.get(key, 0), count)
-        if capacity > self.capacity.get(key, 0):
-            capacity = self.capacity[key] = -(-int(count * 1.25) // 4096) * 4096
+        if count > self.capacity.get(key, 0):
+            self.capacity[key] = -(-int(count * 1.25) // 4096) * 4096
+        capacity = self.capacity[key]
         slots = dr.arange(mi.UInt32, capacity)
-        valid = slots < dr.opaque(mi.UInt32, count)
-        cells_all = dr.gather(mi.UInt32, unique, slots, valid)
-        width = packet(channels)
-        kind = mi.Vector4f if width == 4 else mi.Float
-        rows = dr.arange(mi.UInt32, capacity * (channels // width))
-        per_cell = channels // width
+        cells_all = dr.gather(mi.UInt32, unique, slots, slots < dr.opaque(mi.UInt32, count))
+        kind, per_cell = packet(channels)
+        rows = dr.arange(mi.UInt32, capacity * per_cell)
         row_valid = rows < dr.opaque(mi.UInt32, count * per_cell)
         values = dr.zeros(mi.Float, capacity * channels)
         dr.scatter(values, dr.gather(kind, grid, dr.gather(mi.UInt32, cells_all, rows // per_cell) * per_cell

@@ -77,10 +77,8 @@ class SparseAdam(Adam):
         touched = self.touched.by_key.get(key)
         if touched is None:  # the batch missed this grid
             return
-        width = packet(touched.channels)
-        kind = mi.Vector4f if width == 4 else mi.Float
-        per_cell = touched.channels // width
-        rows = dr.arange(mi.UInt32, dr.width(touched.values) // width)  # the touched values, a packet each
+        kind, per_cell = packet(touched.channels)
+        rows = dr.arange(mi.UInt32, dr.width(touched.values) * per_cell // touched.channels)  # a packet each
         active = rows < dr.opaque(mi.UInt32, touched.count * per_cell)
         at = dr.gather(mi.UInt32, touched.cells, rows // per_cell, active) * per_cell + rows % per_cell
         grad = dr.gather(kind, dr.grad(touched.values), rows, active)
