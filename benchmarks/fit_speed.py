@@ -6,7 +6,10 @@ not counted), the time to first reach 25, 28, 30
 and 32 dB, the PSNR at the end of the schedule against the targets (30 dB within 300 s, >= 32 dB at the
 end, <= 15 min of training), training rays and samples per second, and peak memory. Usage:
 
-    .venv/bin/python benchmarks/fit_speed.py [--epochs 20] [--data out/bench/table200] [--preset default]
+    .venv/bin/python benchmarks/fit_speed.py [--epochs N] [--grid-res N] [--data out/bench/table200] [--preset default]
+
+With no --epochs and no --grid-res the fit runs its default schedule (epochs sized to the dataset: 2 here;
+the grid from the pixel footprint: 147 here).
 """
 
 from __future__ import annotations
@@ -26,14 +29,14 @@ def parse() -> argparse.Namespace:
     p.add_argument("--data", default="out/bench/table200", help="dataset folder (rendered if missing)")
     p.add_argument("--run", default="out/bench/fit_speed", help="run folder (replaced)")
     p.add_argument("--scene", default="table")
-    p.add_argument("--epochs", type=int, default=20)
+    p.add_argument("--epochs", type=int, default=0, help="epochs (default 0: the fit's own, sized to the dataset)")
     p.add_argument("--preset", default="default", choices=["default", "tiny"])
     p.add_argument("--eval-every", type=int, default=150,
                    help="steps between held-out evaluations inside an epoch, for the times to 25-32 dB (0: at "
                         "epoch ends only; evaluations are not counted as training time)")
-    p.add_argument("--grid-res", type=int, default=160,
-                   help="final grid (default 160, what the README's figures used; 0: the fit's own choice, "
-                        "one voxel per pixel footprint, 147 here)")
+    p.add_argument("--grid-res", type=int, default=0,
+                   help="final grid (default 0: the fit's own choice, one voxel per pixel footprint, 147 here; "
+                        "the README's earlier figures used 160)")
     return p.parse_args()
 
 
@@ -62,8 +65,9 @@ def main() -> int:
     shutil.rmtree(run, ignore_errors=True)
     t0 = time.perf_counter()
     grid = ["--grid-res", str(args.grid_res)] if args.grid_res > 0 and args.preset == "default" else []
-    if radiance(["fit", str(data), "--out", str(run), "--epochs", str(args.epochs), "--preset", args.preset,
-                 "--no-progress", "--eval-every", str(args.eval_every), *grid]):
+    epochs = ["--epochs", str(args.epochs)] if args.epochs > 0 else []
+    if radiance(["fit", str(data), "--out", str(run), "--preset", args.preset, "--no-progress", "--eval-every",
+                 str(args.eval_every), *epochs, *grid]):
         return 1
     wall = time.perf_counter() - t0
     from radiance.train.records import read_metrics

@@ -14,6 +14,7 @@ from pathlib import Path
 
 from radiance.errors import InputError
 from radiance.files import write_text
+from radiance.schedule import EPOCHS_RULE
 from radiance.settings import (direction, folder, internal, positive_float, positive_int, radius, setting, vector3,
                                weight, whole_number)
 
@@ -77,10 +78,12 @@ class FitConfig:
         background grid is fitted (photos), 0 otherwise (resolved and saved). entropy_start: fraction of
         the run before the entropy term is switched on (from the start it keeps the surfaces from
         forming: every ray's opacity starts small).
+    epochs: 0 = sized to the dataset (radiance.schedule.default_epochs; resolved and saved).
     budget_minutes: 0 = no limit; eval_every: 0 = at epoch ends only.
     """
 
-    epochs: int = setting(20, "epochs to train (on --resume: the new total)", parse=positive_int, on_resume=True)
+    epochs: int = setting(0, "epochs to train (on --resume: the new total)", parse=positive_int, on_resume=True,
+                          default_text=f"sized to the dataset: {EPOCHS_RULE}")
     batch_rays: int = setting(4096, "rays per step", parse=positive_int)
     lr_grid: float = internal(0.1)
     lr_mlp: float = internal(1e-3)

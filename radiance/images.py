@@ -1,5 +1,5 @@
-"""Images in and out: sRGB encoding, 8-bit conversion, false-colour depth and error maps, and the one PNG
-and one EXR writer.
+"""Images in and out: sRGB encoding, 8-bit conversion, false-colour depth and error maps, photo thumbnails,
+and the one PNG and one EXR writer.
 
 Float images are (H, W, 3) float32: sRGB-encoded values in [0, 1], as photos and renders are, unless a
 name says linear (EXR files hold linear RGB). Both writers replace their file atomically
@@ -56,6 +56,18 @@ def error_image(pred: np.ndarray, truth: np.ndarray) -> np.ndarray:
 
     err = np.clip(np.abs(pred - truth).mean(axis=2) / ERROR_FULL_SCALE, 0, 1)
     return (colormaps["inferno"](err)[..., :3] * 255).astype(np.uint8)
+
+
+def thumbnail(path: Path | str, size: int) -> np.ndarray:
+    """(h, w, 3) uint8 of the photo file ``path`` (EXIF orientation applied), ``size`` pixels on its long side
+    at most."""
+    from PIL import ImageOps
+
+    with PIL.Image.open(path) as im:
+        im.draft("RGB", (size, size))  # JPEG: decode at a fraction of full size
+        im = ImageOps.exif_transpose(im).convert("RGB")
+        im.thumbnail((size, size))
+        return np.asarray(im)
 
 
 def write_png(path: Path | str, pixels: np.ndarray) -> None:

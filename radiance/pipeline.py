@@ -28,7 +28,7 @@ from typing import TYPE_CHECKING
 from radiance.config import RunConfig
 from radiance.errors import InputError
 from radiance.files import folder_lock, write_text
-from radiance.schedule import budget_epochs, default_downscale
+from radiance.schedule import budget_epochs, default_downscale, fit_epochs
 from radiance.stages import clear_run, fit_summary, latest_epoch, run_fit, run_render
 
 if TYPE_CHECKING:
@@ -70,7 +70,7 @@ class RunOptions:
     res: the training images' longest side is at most this many pixels (a whole-number downscale);
     auto_downscale: the default schedule's downscale instead (radiance.schedule.default_downscale);
     auto_epochs: fit.epochs becomes the whole epochs that fit.budget_minutes holds at the assumed rate
-    (radiance.schedule.budget_epochs), at most the requested fit.epochs.
+    (radiance.schedule.budget_epochs), at most the requested fit.epochs (0: the dataset's, fit_epochs).
     """
 
     photos: Path
@@ -182,10 +182,14 @@ def fit_config(o: RunOptions) -> RunConfig:
         cfg = replace(cfg, downscale=downscale_for(o.scene, o.res))
     elif o.auto_downscale:
         cfg = replace(cfg, downscale=default_downscale(longest_side(o.scene)))
-    if o.auto_epochs:
+    if o.auto_epochs or not cfg.fit.epochs:
         n_train, _, width, height = training_size(o.scene, cfg.downscale, cfg.holdout_every)
-        epochs = budget_epochs(n_train * width * height, cfg.fit.budget_minutes, cfg.model)
-        cfg = replace(cfg, fit=replace(cfg.fit, epochs=min(epochs, cfg.fit.epochs)))
+        rays = n_train * width * height
+        epochs = fit_epochs(cfg.fit.epochs, rays)
+        if o.auto_epochs:
+            kind = "grid+background" if cfg.model == "grid" else cfg.model  # photos: a background grid
+            epochs = min(epochs, budget_epochs(rays, cfg.fit.budget_minutes, kind))
+        cfg = replace(cfg, fit=replace(cfg.fit, epochs=epochs))
     return cfg
 
 

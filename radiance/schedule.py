@@ -1,13 +1,15 @@
-"""The default schedule of ``radiance run`` on photos: a fit that ends on a laptop (2 cores) in at most
-RUN_BUDGET_MINUTES of training, and the plan it prints before fitting.
+"""The default schedules: a fit's epochs sized to its dataset, and ``radiance run`` on photos (a fit that
+ends on a laptop, 2 cores, in at most RUN_BUDGET_MINUTES of training) with the plan it prints before fitting.
 
+- Epochs (any fit without --epochs): the whole epochs nearest DEFAULT_TRAINING_RAYS training rays, at least
+  1 and at most MAX_DEFAULT_EPOCHS. 100 views at 200x200 (4 M rays) train 2 epochs; 40 at 100x100, 20.
 - Resolution: LLFF's coarse scale, the whole-number downscale that brings the photos' longest side nearest
   DEFAULT_LONG_SIDE_PX (4032-pixel phone photos: 8, 504 px; 1280 px video frames: 3, 427 px), unless
   --res or --downscale says otherwise. A downscale of 2, 4 or 8 also lets JPEGs decode at that scale.
 - Budget: RUN_BUDGET_MINUTES of training unless --budget says otherwise. The fit stops there, evaluates and
   checkpoints the partial epoch, and the renders and the report are made from that checkpoint.
-- Epochs (unless --epochs is given): as many whole epochs as the budget holds at ASSUMED_RAYS_PER_S, at
-  least one. The rate is assumed, not measured: each epoch's line reports the real one; a slower machine
+- Run epochs (unless --epochs is given): the dataset's epochs, or fewer when the budget holds fewer whole
+  epochs at ASSUMED_RAYS_PER_S (at least one). The rate is assumed, not measured: each epoch's line reports the real one; a slower machine
   is stopped by the budget, a faster one finishes early.
 """
 
@@ -15,17 +17,32 @@ from __future__ import annotations
 
 import math
 
+# 100 x 200 x 200 rays of `table`: 33.5 dB after two epochs (8 M rays) in 13 min on 2 slow cores, 31.6 after one
+DEFAULT_TRAINING_RAYS = 8_000_000
+MAX_DEFAULT_EPOCHS = 20  # the course's last milestone epoch; small datasets take it
+EPOCHS_RULE = f"the epochs nearest {DEFAULT_TRAINING_RAYS / 1e6:g} M training rays, 1 to {MAX_DEFAULT_EPOCHS}"
 DEFAULT_LONG_SIDE_PX = 500  # LLFF trains its forward-facing scenes at 504 x 378 (downscale 8 of 4032 x 3024)
 RUN_BUDGET_MINUTES = 20.0
-# Training rays per second on 2 cores. grid: the beer capture at downscale 8 trained 10 epochs of 62 x
-# 90 x 160 rays in 33 min (4.5k rays/s; the 200-pixel table ran at 7-8.7k); nerf: 94 rays/s at the paper's
-# settings. Both rounded down; a model not listed is assumed to be as slow as the slowest listed.
-ASSUMED_RAYS_PER_S = {"grid": 4000.0, "nerf": 90.0}
+# Training rays per second on 2 cores, by what is fitted: "grid" a bounded grid (the 200-pixel table trained
+# at 10-12k on 2026-12-17), "grid+background" a grid with its background grid, as photos are fitted (beer at
+# downscale 8: 3.3-3.5k the same day), "nerf" 94 rays/s at the paper's settings. Rounded down; a kind not
+# listed is assumed to be as slow as the slowest listed.
+ASSUMED_RAYS_PER_S = {"grid": 10000.0, "grid+background": 3000.0, "nerf": 90.0}
 
 
-def assumed_rate(model: str) -> float:
-    """Training rays per second assumed for ``model`` (ASSUMED_RAYS_PER_S)."""
-    return ASSUMED_RAYS_PER_S.get(model, min(ASSUMED_RAYS_PER_S.values()))
+def assumed_rate(kind: str) -> float:
+    """Training rays per second assumed for ``kind`` (a model name, or "grid+background"; ASSUMED_RAYS_PER_S)."""
+    return ASSUMED_RAYS_PER_S.get(kind, min(ASSUMED_RAYS_PER_S.values()))
+
+
+def default_epochs(rays_per_epoch: int) -> int:
+    """Whole epochs nearest DEFAULT_TRAINING_RAYS rays in all, within [1, MAX_DEFAULT_EPOCHS]."""
+    return min(MAX_DEFAULT_EPOCHS, max(1, round(DEFAULT_TRAINING_RAYS / rays_per_epoch)))
+
+
+def fit_epochs(requested: int, rays_per_epoch: int) -> int:
+    """``requested`` (cfg.fit.epochs), or for 0 the epochs sized to the dataset (default_epochs)."""
+    return requested or default_epochs(rays_per_epoch)
 
 
 def default_downscale(longest_px: int) -> int:
@@ -33,22 +50,23 @@ def default_downscale(longest_px: int) -> int:
     return max(1, math.floor(longest_px / DEFAULT_LONG_SIDE_PX + 0.5))
 
 
-def budget_epochs(rays_per_epoch: int, budget_minutes: float, model: str) -> int:
-    """Whole epochs of ``rays_per_epoch`` rays that budget_minutes of training holds at the model's
-    assumed rate (assumed_rate), at least 1."""
-    return max(1, math.floor(budget_minutes * 60 * assumed_rate(model) / rays_per_epoch))
+def budget_epochs(rays_per_epoch: int, budget_minutes: float, kind: str) -> int:
+    """Whole epochs of ``rays_per_epoch`` rays that budget_minutes of training holds at the assumed rate of
+    ``kind`` (assumed_rate), at least 1."""
+    return max(1, math.floor(budget_minutes * 60 * assumed_rate(kind) / rays_per_epoch))
 
 
 def plan_text(n_train: int, n_images: int, width: int, height: int, epochs: int, budget_minutes: float,
-              model: str) -> str:
+              kind: str) -> str:
     """The line a fit prints before it starts: images (count and training size), rays per epoch, epochs and
-    the training time expected at the model's assumed rate, and where a budget (0: none) stops it."""
+    the training time expected at the assumed rate of ``kind`` (assumed_rate), and where a budget (0: none)
+    stops it."""
     rays = n_train * width * height
-    rate = assumed_rate(model)
+    rate = assumed_rate(kind)
     expected = epochs * rays / rate
     text = (f"plan: {n_train} training images of {n_images} at {width}x{height} px, {_count(rays)} rays per "
             f"epoch, {epochs} epoch{'s' if epochs != 1 else ''}: {_minutes(expected)} of training at an assumed "
-            f"{rate / 1e3:.3g}k rays/s ({model})")
+            f"{rate / 1e3:.3g}k rays/s ({kind})")
     if budget_minutes > 0 and expected > budget_minutes * 60:
         reach = budget_minutes * 60 * rate / rays
         text += f"; the {budget_minutes:g}-minute budget stops it first, at about {reach:.2g} epochs"

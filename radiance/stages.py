@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import shutil
+from dataclasses import replace
 from pathlib import Path
 from typing import Callable
 
@@ -29,18 +30,20 @@ def check_fit_target(cfg: RunConfig, run_dir: Path, resume: bool) -> None:
         raise InputError(f"{run_dir} already has {done} epochs; --epochs must be at least that")
 
 
-def run_fit(cfg: RunConfig, run_dir: Path, resume: bool, progress: bool, announce: Callable[[str], None]):
+def run_fit(cfg: RunConfig, run_dir: Path, resume: bool, progress: bool, announce: Callable[[str], None],
+            on_step: Callable | None = None):
     """Load cfg.data, then fit it into ``run_dir`` (radiance.train.fit); returns the FitResult.
 
     announce: called with each line that describes the fit before it starts (the scene frame, how the masks
-    were found, for the voxel grid where it samples, and the plan: radiance.schedule.plan_text).
+    were found, for the voxel grid where it samples, and the plan: radiance.schedule.plan_text); on_step:
+    called after every training step (radiance.train.fit.FitRun.on_step).
     """
     from radiance import backend
 
     backend.use_variant(cfg.device)
     from radiance.data import load_dataset
     from radiance.frame import describe
-    from radiance.schedule import plan_text
+    from radiance.schedule import fit_epochs, plan_text
     from radiance.train.fit import fit
     from radiance.train.grid_model import outer_resolution, uses_ndc
     from radiance.train.scene import scene_of
@@ -51,14 +54,19 @@ def run_fit(cfg: RunConfig, run_dir: Path, resume: bool, progress: bool, announc
     announce(f"scene frame: {describe(dataset.frame)}")
     if dataset.mask_convention is not None:
         announce(f"masks: {dataset.mask_convention}")
+    kind = cfg.model  # what the plan's assumed rate is for (radiance.schedule.assumed_rate)
     if cfg.model == "grid":
         scene = scene_of(dataset)
+        background = not uses_ndc(cfg, scene) and outer_resolution(cfg, scene) > 0
         where = ("normalized device coordinates (linear in disparity, to infinity)" if uses_ndc(cfg, scene) else
-                 "world box" + (" + background grid" if outer_resolution(cfg, scene) else ""))
+                 "world box" + (" + background grid" if background else ""))
         announce(f"sampling: {where}")
-    announce(plan_text(len(dataset.train), len(dataset.names), dataset.width, dataset.height, cfg.fit.epochs,
-                       cfg.fit.budget_minutes, cfg.model))
-    return fit(dataset, cfg, Path(run_dir), resume=resume, progress=progress)
+        kind += "+background" if background else ""
+    epochs = fit_epochs(cfg.fit.epochs, len(dataset.train) * dataset.width * dataset.height)
+    cfg = replace(cfg, fit=replace(cfg.fit, epochs=epochs))
+    announce(plan_text(len(dataset.train), len(dataset.names), dataset.width, dataset.height, epochs,
+                       cfg.fit.budget_minutes, kind))
+    return fit(dataset, cfg, Path(run_dir), resume=resume, progress=progress, on_step=on_step)
 
 
 def clear_run(run_dir: Path, data: str, command: str) -> None:

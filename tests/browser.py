@@ -1,9 +1,10 @@
-"""Headless Chromium for the report tests, driven by Selenium through the system's chromedriver (Debian:
+"""Headless Chromium for the report and viewer tests, driven by Selenium through the system's chromedriver (Debian:
 ``apt-get install chromium chromium-driver``), offline: the driver's path is given, so Selenium Manager
 never runs (SE_OFFLINE set as well), and the browser's own network services are switched off.
 
-``load(driver, page)`` opens an HTML file, waits for its load event and returns its images and every
-error the browser logged while loading it (script exceptions, console errors, failed requests).
+``load(driver, page)`` opens an HTML file (or a URL), waits for its load event and returns its images and
+every error the browser logged while loading it (script exceptions, console errors, failed requests);
+``logged_errors(driver)`` those logged since the last look.
 """
 
 from __future__ import annotations
@@ -48,8 +49,8 @@ class LoadedPage:
 
 
 @contextmanager
-def chromium() -> Iterator:
-    """A headless Chromium (a Selenium WebDriver) with a fresh profile, WIDTH x HEIGHT; quit on exit."""
+def chromium(width: int = WIDTH, height: int = HEIGHT) -> Iterator:
+    """A headless Chromium (a Selenium WebDriver) with a fresh profile, ``width`` x ``height``; quit on exit."""
     os.environ.setdefault("SE_OFFLINE", "true")
     from selenium import webdriver
     from selenium.webdriver.chrome.service import Service
@@ -59,12 +60,12 @@ def chromium() -> Iterator:
     options.binary_location = shutil.which("chromium")
     for flag in ("--headless", "--no-sandbox", "--disable-gpu", "--disable-background-networking",
                  "--disable-component-update", "--disable-sync", "--no-first-run", "--no-default-browser-check",
-                 f"--user-data-dir={profile}", f"--window-size={WIDTH},{HEIGHT}"):
+                 f"--user-data-dir={profile}", f"--window-size={width},{height}"):
         options.add_argument(flag)
     options.set_capability("goog:loggingPrefs", {"browser": "ALL"})
     driver = webdriver.Chrome(options=options, service=Service(shutil.which("chromedriver")))
-    try:  # the viewport itself WIDTH x HEIGHT (--window-size also counts the window's frame)
-        driver.execute_cdp_cmd("Emulation.setDeviceMetricsOverride", {"width": WIDTH, "height": HEIGHT,
+    try:  # the viewport itself width x height (--window-size also counts the window's frame)
+        driver.execute_cdp_cmd("Emulation.setDeviceMetricsOverride", {"width": width, "height": height,
                                                                        "deviceScaleFactor": 1, "mobile": False})
         yield driver
     finally:
@@ -72,14 +73,19 @@ def chromium() -> Iterator:
         shutil.rmtree(profile, ignore_errors=True)
 
 
-def load(driver, page: Path) -> LoadedPage:
-    """Open the HTML file ``page`` and wait for its load event; its images and logged errors."""
+def load(driver, page: Path | str) -> LoadedPage:
+    """Open the HTML file ``page`` (or an http:// URL) and wait for its load event; its images and logged
+    errors."""
     driver.get_log("browser")  # reading the log empties it: what follows is this page's
-    driver.get(Path(page).resolve().as_uri())
+    driver.get(page if str(page).startswith("http://") else Path(page).resolve().as_uri())
     images = driver.execute_script("return Array.from(document.images).map(i => ({src: i.getAttribute('src'), "
                                    "complete: i.complete, width: i.naturalWidth}))")
-    problems = [f"{e['source']}: {e['message']}" for e in driver.get_log("browser") if e["level"] == "SEVERE"]
-    return LoadedPage(images, problems)
+    return LoadedPage(images, logged_errors(driver))
+
+
+def logged_errors(driver) -> list[str]:
+    """The errors (SEVERE entries) the browser logged since the log was last read, one line each."""
+    return [f"{e['source']}: {e['message']}" for e in driver.get_log("browser") if e["level"] == "SEVERE"]
 
 
 def screenshot(driver, path: Path, full_page: bool = False) -> None:

@@ -24,7 +24,7 @@ COMMANDS = {"info": (commands.add_info, commands.cmd_info), "synth": (commands.a
             "render": (commands.add_render, commands.cmd_render), "demo": (workflows.add_demo, workflows.cmd_demo),
             "report": (commands.add_report, commands.cmd_report), "run": (workflows.add_run, workflows.cmd_run),
             "compare": (workflows.add_compare, workflows.cmd_compare),
-            "export": (export.add_export, export.cmd_export)}
+            "export": (export.add_export, export.cmd_export), "view": (commands.add_view, commands.cmd_view)}
 DEBUG_HELP = "print the traceback of an error instead of its one-line message, and debug messages"
 
 

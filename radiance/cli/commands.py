@@ -1,5 +1,5 @@
-"""The single-stage commands: info, synth, poses, fit, render, report. Each is an ``add_*`` (its parser)
-and a ``cmd_*`` (arguments -> checks -> one typed stage call -> result lines on stdout)."""
+"""The single-stage commands: info, synth, poses, fit, render, report, view. Each is an ``add_*`` (its
+parser) and a ``cmd_*`` (arguments -> checks -> one typed stage call -> result lines on stdout)."""
 
 from __future__ import annotations
 
@@ -98,6 +98,9 @@ def add_fit(sub):
                                                    "its settings but --epochs, --budget and --device)")
     add_preset_flag(p)
     p.add_argument("--no-progress", action="store_true", help="no progress bar (epoch lines only)")
+    p.add_argument("--view", action="store_true", help="watch the fit in the browser (as radiance view), and "
+                                                       "keep showing the run after it, until Ctrl-C")
+    add_viewer_flags(p)
     add_setting_flags(p)
 
 
@@ -107,8 +110,30 @@ def cmd_fit(args) -> int:
     cfg = fit_config(args)
     run_dir = Path(args.resume or args.out)
     check_fit_target(cfg, run_dir, resume=bool(args.resume))
+    if args.view:
+        return _fit_in_view(args, cfg, run_dir)
     result = run_fit(cfg, run_dir, resume=bool(args.resume), progress=not args.no_progress, announce=print)
     print(fit_summary(result, run_dir))
+    return 0
+
+
+def _fit_in_view(args, cfg, run_dir: Path) -> int:
+    """``radiance fit --view``: the fit drawn in the viewer as it trains, then the run, until Ctrl-C (a Ctrl-C
+    during the fit interrupts it, as without --view)."""
+    from radiance import backend
+    from radiance.stages import fit_summary, run_fit
+
+    backend.use_variant(cfg.device)
+    from radiance.export.fitted import load_fitted
+    from radiance.view.live import LiveView
+    from radiance.view.viewer import Viewer
+
+    with Viewer(args.host, args.port, args.view_res) as viewer:
+        print(f"viewer at {viewer.url}", flush=True)
+        result = run_fit(cfg, run_dir, resume=bool(args.resume), progress=not args.no_progress, announce=print,
+                         on_step=LiveView(viewer))
+        print(fit_summary(result, run_dir))
+        _serve(viewer, load_fitted(run_dir), f"viewer at {viewer.url} shows the run; Ctrl-C stops it")
     return 0
 
 
@@ -148,3 +173,56 @@ def cmd_report(args) -> int:
     html, md = write_report(args.source, args.out)
     print(f"report written to {html} (Markdown: {md})")
     return 0
+
+
+def port_number(text: str) -> int:
+    """A TCP port, 0 to 65535."""
+    value = whole_number(text)
+    if value > 65535:
+        raise ValueError(f"must be a port number from 0 to 65535, got {text}")
+    return value
+
+
+def add_viewer_flags(p, res_flag: str = "--view-res"):
+    p.add_argument("--port", type=arg_type(port_number), default=8080,
+                   help="viewer port (default 8080; the next free one when taken; 0: any free port)")
+    p.add_argument("--host", default="127.0.0.1", help="address the viewer listens on (default 127.0.0.1, this "
+                                                      "machine only; 0.0.0.0 for every network interface)")
+    p.add_argument(res_flag, dest="view_res", type=arg_type(positive_int), default=512, metavar="PX",
+                   help="long side of the viewer's frame once the camera rests (default 512; 128 while it moves)")
+
+
+def add_view(sub):
+    p = sub.add_parser("view", help="look around a fitted run in the browser (viser): orbit, pan, zoom; its "
+                                    "cameras with their photos, sparse points, box; a slider over checkpoints")
+    p.add_argument("run", help="run folder written by radiance fit")
+    p.add_argument("--epoch", type=arg_type(positive_int), help="checkpoint epoch shown first (default: the "
+                                                                "newest)")
+    add_viewer_flags(p, "--res")
+    p.add_argument("--device", choices=DEVICES, default="cpu", help="device to render on (default cpu)")
+
+
+def cmd_view(args) -> int:
+    from radiance import backend
+
+    backend.use_variant(args.device)
+    from radiance.export.fitted import load_fitted
+    from radiance.view.viewer import Viewer
+
+    fitted = load_fitted(args.run, args.epoch)  # a folder that is no run is refused before anything is served
+    with Viewer(args.host, args.port, args.view_res) as viewer:
+        _serve(viewer, fitted, f"viewer at {viewer.url}; Ctrl-C stops it")
+    return 0
+
+
+def _serve(viewer, fitted, line: str) -> None:
+    """Print ``line`` and serve ``fitted`` in ``viewer`` until Ctrl-C or SIGTERM, which is how a viewer is meant
+    to end (exit 0). The signal is noted, not raised, and the loop stops between frames (radiance.train.signals:
+    a KeyboardInterrupt inside a Dr.Jit launch can crash the process)."""
+    from radiance.train.signals import stop_requests
+    from radiance.view.serve import serve_run
+
+    with stop_requests() as request:
+        print(line, flush=True)
+        serve_run(viewer, fitted, stop=lambda: request.signum != 0)
+    print("viewer stopped")

@@ -11,7 +11,7 @@ from radiance.cli.flags import (add_poses_flags, add_preset_flag, add_render_fla
                                 poses_options, preset_config)
 from radiance.errors import InputError
 from radiance.files import check_writable
-from radiance.schedule import DEFAULT_LONG_SIDE_PX, RUN_BUDGET_MINUTES
+from radiance.schedule import DEFAULT_LONG_SIDE_PX, EPOCHS_RULE, RUN_BUDGET_MINUTES
 from radiance.settings import positive_int
 
 log = logging.getLogger(__name__)
@@ -19,7 +19,8 @@ DEMO_GRID = {"grid_res": 96, "batch_rays": 4096}  # pinned grid, 4k-ray batches:
 RUN_DEFAULTS = {  # radiance run's own defaults (radiance.schedule), as its --help states them
     "downscale": f"the whole number that brings the photos' longest side nearest {DEFAULT_LONG_SIDE_PX} px",
     "budget": f"{RUN_BUDGET_MINUTES:g} minutes",
-    "epochs": "as many as the budget holds at an assumed rate, at most the preset's (20; tiny: its own 6)"}
+    "epochs": ("as many as the budget holds at an assumed rate, at most the dataset's ("
+               f"{EPOCHS_RULE}; tiny: its own 6)")}
 
 
 def add_demo(sub):

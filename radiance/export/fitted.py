@@ -1,8 +1,8 @@
-"""The one door from the exporters into a fitted run: its field, scene and settings at one checkpoint, and
-the image files of the dataset it was fitted on.
+"""The one door from the exporters (and the viewer, radiance.view) into a fitted run: its field, scene and
+settings at one checkpoint, and the image files of the dataset it was fitted on.
 
-Everything radiance.export needs of radiance.train goes through ``load_fitted``, so a change to how runs
-are restored is a change here only.
+Everything radiance.export and radiance.view need of radiance.train goes through ``load_fitted``, so a
+change to how runs are restored is a change here only.
 """
 
 from __future__ import annotations
@@ -15,6 +15,8 @@ from radiance.config import RunConfig
 from radiance.errors import InputError
 
 if TYPE_CHECKING:
+    import mitsuba as mi
+
     from radiance.field.protocol import Field
     from radiance.train.scene import Scene
 
@@ -22,13 +24,15 @@ if TYPE_CHECKING:
 @dataclass(frozen=True)
 class Fitted:
     """A run at one checkpoint: its folder, epoch, config, scene (radiance.train.scene.Scene: cameras in
-    OpenCV axes, world units; bbox; scene frame with ``up``) and field (parameters loaded)."""
+    OpenCV axes, world units; bbox; scene frame with ``up``), field (parameters loaded) and the colour
+    behind it (sRGB Array3f, width 1: fixed or learned)."""
 
     run_dir: Path
     epoch: int
     cfg: RunConfig
     scene: Scene
     field: Field
+    background: mi.Array3f
 
 
 def load_fitted(run_dir: Path | str, epoch: int | None = None) -> Fitted:
@@ -41,7 +45,7 @@ def load_fitted(run_dir: Path | str, epoch: int | None = None) -> Fitted:
     from radiance.train.run import open_run
 
     run = open_run(run_dir, epoch)
-    return Fitted(run_dir, run.epoch, run.cfg, run.scene, run.model.field)
+    return Fitted(run_dir, run.epoch, run.cfg, run.scene, run.model.field, run.background)
 
 
 def image_plan(fitted: Fitted):

@@ -28,6 +28,7 @@ fed to the decoder stays the world one. It needs no background grid: NDC already
 from __future__ import annotations
 
 import math
+from typing import Callable
 
 import drjit as dr
 import mitsuba as mi
@@ -196,12 +197,10 @@ class VoxelField:
 
     def features(self, p: mi.Point3f, outer: mi.Bool | None = None) -> list[mi.Float]:
         """The feature vectors (C Floats) at world points; ``outer`` marks points whose features come from
-        the outer grid (each point is looked up in both grids, its own chosen)."""
-        inner = self._lookup("features", corners(self.unit(p), self.shape))
-        if outer is None:
-            return inner
-        far = self._lookup("outer_features", corners(self.outer_unit(p), self.outer_occupancy.shape))
-        return [dr.select(outer, b, a) for a, b in zip(inner, far)]
+        the outer grid (by_region: each grid is looked up at its own points only)."""
+        return by_region(outer, p, lambda q: self._lookup("features", corners(self.unit(q), self.shape)),
+                         lambda q: self._lookup("outer_features", corners(self.outer_unit(q),
+                                                                          self.outer_occupancy.shape)))
 
     def color(self, p: mi.Point3f, d: mi.Array3f, outer: mi.Bool | None = None) -> mi.Array3f:
         """Colour (sRGB-encoded, [0, 1]) at world points seen along unit directions d; ``outer`` marks
@@ -264,10 +263,7 @@ class VoxelField:
                              n_density=0, n_color=0)
         d = dr.gather(mi.Array3f, dirs, s.ray)
         p = dr.gather(mi.Array3f, origins, s.ray) + s.t * d
-        if self.outer:
-            tau = dr.select(s.outer, self.outer_tau(p), self.sigma(p) * step)
-        else:
-            tau = self.sigma(p) * step
+        tau = by_region(s.outer, p, lambda q: [self.sigma(q) * step], lambda q: [self.outer_tau(q)])[0]
         dr.eval(tau)  # once: each kernel that reads it would otherwise repeat the lookups
         w = composite_weights(s.ray, tau, n_rays)
         dr.eval(w)
@@ -363,6 +359,25 @@ class VoxelField:
             params.update(outer_density=mi.TensorXf(state["outer_density"].astype(np.float32)),
                           outer_features=mi.TensorXf(state["outer_features"].astype(np.float32)))
         return params
+
+
+def by_region(outer: mi.Bool | None, p: mi.Point3f, inner: Callable, far: Callable) -> list[mi.Float]:
+    """inner(points) at the points inside the box and far(points) at the background ones (``outer``; None:
+    all inside), each a list of Floats, merged back in the points' order. Each side runs on its own points
+    only (compressed): looking every point up in both grids and selecting would double the lookups and
+    record cells a point never reads."""
+    if outer is None:
+        return inner(p)
+    merged = None
+    for idx, values_at in ((dr.compress(~outer), inner), (dr.compress(outer), far)):
+        if dr.width(idx) == 0:
+            continue
+        values = values_at(dr.gather(type(p), p, idx))
+        if merged is None:
+            merged = [dr.zeros(mi.Float, dr.width(p)) for _ in values]
+        for m, v in zip(merged, values):
+            dr.scatter(m, v, idx)
+    return merged
 
 
 def _occupied(occ: mi.Bool, shape: tuple[int, int, int], u: mi.Point3f) -> mi.Bool:

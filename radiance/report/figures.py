@@ -41,16 +41,9 @@ def _sheet(thumbs: list[np.ndarray], names: list[str], failed: set[str], cols: i
 
 def contact_sheet(paths: list[Path], failed: set[str]) -> np.ndarray:
     """Contact sheet of photo files (EXIF orientation applied), names below; ``failed`` names framed red."""
-    from PIL import Image, ImageOps
+    from radiance.images import thumbnail
 
-    thumbs = []
-    for p in paths:
-        with Image.open(p) as im:
-            im.draft("RGB", (THUMB, THUMB))  # JPEG: decode at a fraction of full size
-            im = ImageOps.exif_transpose(im).convert("RGB")
-            im.thumbnail((THUMB, THUMB))
-            thumbs.append(np.asarray(im))
-    return _sheet(thumbs, [p.name for p in paths], failed)
+    return _sheet([thumbnail(p, THUMB) for p in paths], [p.name for p in paths], failed)
 
 
 def contact_sheet_arrays(images: list[np.ndarray], names: list[str]) -> np.ndarray:

@@ -16,7 +16,8 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass, field
+from collections.abc import Callable
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import drjit as dr
@@ -30,6 +31,7 @@ from radiance.data import Dataset
 from radiance.errors import InputError, Interrupted
 from radiance.field.protocol import Field
 from radiance.render.image import render_image
+from radiance.schedule import fit_epochs
 from radiance.files import folder_lock, write_text
 from radiance.metrics import psnr, ssim
 from radiance.train.checkpoint import checkpoint_path, latest_epoch, load_checkpoint, restore, save_checkpoint
@@ -105,7 +107,8 @@ def measure(model: Model, opt: Adam, dataset: Dataset, background, epoch: int, e
 class FitRun:
     """A fit in progress: what it trains, and where it stands. epoch: epochs finished; step: steps taken;
     elapsed: training seconds before the epoch in progress, whose sums are ``tally``; batch_rays: rays per
-    step (rays.batch_size of the epoch's rays and cfg.fit.batch_rays)."""
+    step (rays.batch_size of the epoch's rays and cfg.fit.batch_rays); on_step: called with the run after
+    every step (a watcher: radiance.view.live), outside the training time."""
 
     model: Model
     opt: Adam
@@ -121,6 +124,7 @@ class FitRun:
     elapsed: float = 0.0
     tally: EpochTally = field(default_factory=EpochTally)
     records: list[Metrics] = field(default_factory=list)
+    on_step: Callable[[FitRun], None] | None = None
 
     def measure(self, epoch: int, elapsed: float) -> Metrics:
         return measure(self.model, self.opt, self.dataset, self.background, epoch, elapsed, self.tally,
@@ -165,6 +169,8 @@ class FitRun:
             bar.set_postfix_str(f"epoch {self.epoch + 1} loss {loss_value:.4f} psnr {last_psnr:.2f} "
                                 f"{self.tally.rays / self.tally.seconds / 1e3:.2f}k rays/s", refresh=False)
             bar.update(1)
+            if self.on_step is not None:
+                self.on_step(self)
             if budget_s > 0 and self.elapsed + self.tally.seconds >= budget_s:
                 return "budget"  # a clean stop: the partial epoch is evaluated and checkpointed
             if fc.eval_every and self.step % fc.eval_every == 0 and start + n < rays.count:
@@ -221,17 +227,19 @@ def resumed(run: FitRun) -> FitRun:
     return run
 
 
-def fit(dataset: Dataset, cfg: RunConfig, run_dir: Path, resume: bool = False, progress: bool = True) -> FitResult:
+def fit(dataset: Dataset, cfg: RunConfig, run_dir: Path, resume: bool = False, progress: bool = True,
+        on_step: Callable[[FitRun], None] | None = None) -> FitResult:
     """Fit cfg.model to ``dataset`` for cfg.fit.epochs epochs (or cfg.fit.budget_minutes of training),
-    writing everything into run_dir. Training time (Metrics.elapsed_s) excludes evaluations."""
+    writing everything into run_dir; ``on_step(run)`` after every step (FitRun.on_step). Training time
+    (Metrics.elapsed_s) excludes evaluations."""
     run_dir = Path(run_dir)
     if len(dataset.train) == 0:
         raise InputError(f"{dataset.root}: no training views")
     scene = scene_of(dataset)
-    cfg = resolve_config(cfg, scene)
+    rays = training_rays(dataset)
+    cfg = resolve_config(replace(cfg, fit=replace(cfg.fit, epochs=fit_epochs(cfg.fit.epochs, rays.count))), scene)
     model = build_model(cfg, scene)
     background = resolve_background(cfg, scene)
-    rays = training_rays(dataset)
     batch = batch_size(rays.count, cfg.fit.batch_rays)
     per_epoch = math.ceil(rays.count / batch)
     steps = Steps(per_epoch, per_epoch * cfg.fit.epochs)
@@ -240,7 +248,7 @@ def fit(dataset: Dataset, cfg: RunConfig, run_dir: Path, resume: bool = False, p
             raise InputError(f"{run_dir} already holds a fit ({run_dir / 'ckpt'}); continue it with "
                              f"`radiance fit --resume {run_dir}` or choose another --out")
         opt = make_optimizer(model, model.field.initial_params(), background, len(dataset.train))
-        run = FitRun(model, opt, scene, dataset, rays, background, steps, batch, run_dir)
+        run = FitRun(model, opt, scene, dataset, rays, background, steps, batch, run_dir, on_step=on_step)
         if resume and latest_epoch(run_dir):
             run = resumed(run)
         write_text(run_dir / "config.json", cfg.to_json())

@@ -19,29 +19,38 @@ from radiance.errors import InputError
 from radiance.pipeline import RunOptions, fit_config, run_pipeline
 from radiance.poses import PosesOptions
 from radiance.schedule import (ASSUMED_RAYS_PER_S, RUN_BUDGET_MINUTES, budget_epochs, default_downscale,
-                               plan_text)
+                               default_epochs, fit_epochs, plan_text)
 
 
 def test_the_default_downscale_is_the_whole_number_nearest_500_px():
     assert [default_downscale(n) for n in (4032, 1280, 1000, 720, 400, 100)] == [8, 3, 2, 1, 1, 1]
 
 
+def test_a_fit_without_epochs_trains_about_8_m_rays_in_whole_epochs():
+    assert default_epochs(100 * 200 * 200) == 2  # the 200-px object benchmark: 4 M rays an epoch
+    assert default_epochs(40 * 100 * 100) == 20  # small sets take the course's 20 epochs, no more
+    assert default_epochs(36 * 64 * 64) == 20
+    assert default_epochs(62 * 90 * 160) == 9  # beer at downscale 8
+    assert default_epochs(71 * 720 * 1280) == 1  # never none
+    assert fit_epochs(0, 100 * 200 * 200) == 2 and fit_epochs(15, 100 * 200 * 200) == 15  # --epochs wins
+
+
 def test_budget_epochs_fill_the_budget_at_the_assumed_rate():
-    rate = ASSUMED_RAYS_PER_S["grid"]
-    assert budget_epochs(int(rate * 60), 20.0, "grid") == 20  # a minute an epoch: 20 of them
-    assert budget_epochs(int(rate * 60) + 1, 20.0, "grid") == 19
+    rate = ASSUMED_RAYS_PER_S["grid+background"]
+    assert budget_epochs(int(rate * 60), 20.0, "grid+background") == 20  # a minute an epoch: 20 of them
+    assert budget_epochs(int(rate * 60) + 1, 20.0, "grid+background") == 19
     assert budget_epochs(10**9, 20.0, "grid") == 1  # never none: the budget then stops the one epoch
     assert budget_epochs(int(rate * 60), 20.0, "a-plugin") == budget_epochs(int(rate * 60), 20.0, "nerf")
 
 
 def test_the_plan_names_images_rays_epochs_and_the_time_it_expects():
-    # The beer capture at downscale 3: 62 of 71 photos train, 240 x 426 each.
-    text = plan_text(62, 71, 240, 426, 1, 20.0, "grid")
+    # The beer capture at downscale 3: 62 of 71 photos train, 240 x 426 each, with a background grid.
+    text = plan_text(62, 71, 240, 426, 1, 20.0, "grid+background")
     rays = 62 * 240 * 426
     assert text.startswith(f"plan: 62 training images of 71 at 240x426 px, {rays / 1e6:.2f} M rays per epoch, "
-                           "1 epoch: about 26 min of training at an assumed 4k rays/s (grid)")
-    assert text.endswith(f"the 20-minute budget stops it first, at about {1200 * 4000 / rays:.2g} epochs")
-    assert plan_text(10, 12, 48, 48, 6, 0.0, "grid").endswith("about 35 s of training at an assumed 4k rays/s (grid)")
+                           "1 epoch: about 35 min of training at an assumed 3k rays/s (grid+background)")
+    assert text.endswith(f"the 20-minute budget stops it first, at about {1200 * 3000 / rays:.2g} epochs")
+    assert plan_text(10, 12, 48, 48, 6, 0.0, "grid").endswith("about 14 s of training at an assumed 10k rays/s (grid)")
     assert plan_text(10, 12, 48, 48, 6, 20.0, "grid").endswith("within the 20-minute budget")
 
 
@@ -67,12 +76,16 @@ def test_fit_config_fills_in_the_schedule_from_the_posed_photos(tmp_path):
     auto = fit_config(options(tmp_path, cfg, auto_downscale=True, auto_epochs=True))
     rays = 14 * 500 * 375
     assert auto.downscale == 2
-    assert auto.fit.epochs == min(20, int(RUN_BUDGET_MINUTES * 60 * ASSUMED_RAYS_PER_S["grid"] // rays)) == 1
-    assert cfg.fit.epochs == 20  # the requested config is left as it was
+    assert auto.fit.epochs == min(default_epochs(rays),
+                                  int(RUN_BUDGET_MINUTES * 60 * ASSUMED_RAYS_PER_S["grid+background"] // rays)) == 1
+    assert cfg.fit.epochs == 0  # the requested config is left as it was (0: sized to the dataset)
     assert fit_config(options(tmp_path, cfg, res=300, auto_epochs=True)).downscale == 4  # at most 300 px
-    small = replace(cfg, fit=replace(cfg.fit, budget_minutes=600.0))
-    assert fit_config(options(tmp_path, small, auto_downscale=True, auto_epochs=True)).fit.epochs == 20  # capped
-    assert fit_config(options(tmp_path, cfg)).fit.epochs == 20 and fit_config(options(tmp_path, cfg)).downscale == 1
+    long = replace(cfg, fit=replace(cfg.fit, budget_minutes=600.0))
+    assert fit_config(options(tmp_path, long, auto_downscale=True, auto_epochs=True)).fit.epochs == 3  # the dataset's
+    full = fit_config(options(tmp_path, cfg))  # 14 x 1000 x 750 rays: one epoch holds 8 M
+    assert full.fit.epochs == 1 and full.downscale == 1
+    asked = replace(cfg, fit=replace(cfg.fit, epochs=7))
+    assert fit_config(options(tmp_path, asked)).fit.epochs == 7
 
 
 def test_run_refuses_an_out_in_the_photo_folder_before_writing_there(tmp_path, capsys):

@@ -5,6 +5,7 @@ import mitsuba as mi
 import numpy as np
 
 from radiance.config import FieldConfig
+from radiance.field.cells import corners
 from radiance.field.grid import VoxelField
 from radiance.field.volume import march_unbounded
 
@@ -110,3 +111,37 @@ def test_entropy_is_that_of_the_box_alone_and_pushes_a_haze_towards_clear():
     dr.backward(out.entropy)
     grad = np.asarray(dr.grad(params["density"]))
     assert grad.sum() > 0 and grad.min() >= 0  # descending it lowers the box's density: towards clear
+
+
+def test_each_grid_is_looked_up_at_its_own_points_only_with_the_same_values_and_gradients():
+    # the merged lookups (field.grid.by_region) against both grids at every point, selected per point
+    cfg = FieldConfig(grid_res=8, grid_res_start=8, features=3, hidden=8, outer_res=6)
+    field = VoxelField(cfg, [-1] * 3, [1] * 3, outer_near=0.5)
+    rng = np.random.default_rng(2)
+    params = {k: mi.TensorXf(rng.normal(size=v.shape).astype(np.float32)) if isinstance(v, mi.TensorXf) else v
+              for k, v in field.initial_params().items()}
+    for key in ("density", "features", "outer_density", "outer_features"):
+        dr.enable_grad(params[key])
+    field.load(params)
+    pts = rng.uniform(-3, 3, size=(200, 3)).astype(np.float32)
+    p = mi.Point3f(pts.T)
+    outer = mi.Bool(np.abs(pts).max(axis=1) > 1)
+    weights = rng.normal(size=(3, 200)).astype(np.float32)
+
+    def loss_and_grads(features):
+        loss = sum(dr.sum(f * mi.Float(w)) for f, w in zip(features, weights))
+        dr.backward(loss)
+        grads = {k: np.asarray(dr.grad(params[k])).copy() for k in ("features", "outer_features")}
+        for k in grads:
+            dr.clear_grad(params[k])
+        return [np.asarray(f) for f in features], grads
+
+    merged, merged_grads = loss_and_grads(field.features(p, outer))
+    inner = field.features(p)
+    far = field._lookup("outer_features", corners(field.outer_unit(p), field.outer_occupancy.shape))
+    both, both_grads = loss_and_grads([dr.select(outer, b, a) for a, b in zip(inner, far)])
+    assert 60 < int(np.asarray(outer).sum()) < 190  # both kinds of points
+    for a, b in zip(merged, both):
+        assert np.allclose(a, b, atol=1e-6)
+    for k in merged_grads:
+        assert np.abs(merged_grads[k]).sum() > 0 and np.allclose(merged_grads[k], both_grads[k], atol=1e-6)

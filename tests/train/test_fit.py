@@ -27,6 +27,7 @@ from radiance.train.scene import resolve_background, scene_of
 from radiance.data import load_dataset
 from radiance.metrics import psnr
 from radiance.render.image import render_image
+from radiance.schedule import default_epochs
 
 pytestmark = pytest.mark.slow  # every test here fits or renders
 
@@ -254,3 +255,12 @@ def test_default_grid_follows_the_pixel_footprint_and_is_saved(data, tmp_path):
     assert 16 <= expected < 64  # 32-pixel photos: far coarser than the 160 cap
     assert field["grid_res"] == expected and field["grid_res_start"] == round(0.4 * expected)
     assert json.loads((out / "metrics.json").read_text())[-1]["grid_res"] == expected
+
+
+def test_a_fit_without_epochs_sizes_them_to_the_dataset_and_saves_the_number(data, tmp_path, capsys):
+    out = tmp_path / "sized"
+    assert main(["fit", str(data), "--out", str(out), "--budget", "0.02", "--no-progress"]) == 0
+    ds = load_dataset(data)
+    epochs = default_epochs(len(ds.train) * ds.width * ds.height)
+    assert json.loads((out / "config.json").read_text())["fit"]["epochs"] == epochs
+    assert f" {epochs} epochs: about" in capsys.readouterr().out  # the plan line names them
