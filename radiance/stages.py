@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import json
 import shutil
-from dataclasses import replace
 from pathlib import Path
 from typing import Callable
 
@@ -62,8 +61,7 @@ def run_fit(cfg: RunConfig, run_dir: Path, resume: bool, progress: bool, announc
                  "world box" + (" + background grid" if background else ""))
         announce(f"sampling: {where}")
         kind += "+background" if background else ""
-    epochs = fit_epochs(cfg.fit.epochs, len(dataset.train) * dataset.width * dataset.height)
-    cfg = replace(cfg, fit=replace(cfg.fit, epochs=epochs))
+    epochs = fit_epochs(cfg.fit.epochs, len(dataset.train) * dataset.width * dataset.height)  # as fit() resolves it
     announce(plan_text(len(dataset.train), len(dataset.names), dataset.width, dataset.height, epochs,
                        cfg.fit.budget_minutes, kind))
     return fit(dataset, cfg, Path(run_dir), resume=resume, progress=progress, on_step=on_step)
