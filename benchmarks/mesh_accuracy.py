@@ -14,9 +14,11 @@ accuracy (mean distance of mesh points to the truth), completeness (truth to mes
 (symmetric), and the F-score at 1% of the diagonal (precision: mesh points within it of the truth; recall:
 truth points within it of the mesh). Target on ``table``: Chamfer <= 1% of the diagonal at full size.
 
-Full size takes long on 2 cores; --res, --views and --epochs make it small. From the repository root:
+Full size takes long on 2 cores (a fit of ~12 minutes per scene); --res, --views and --epochs make it
+small, and --run SCENE=RUN scores a run already fitted (by benchmarks/fit_speed.py, say) instead of
+synthesising and fitting one. From the repository root:
     nice -n 10 .venv/bin/python -m benchmarks.mesh_accuracy [--scenes table glossy thin] [--res 200]
-        [--views 100] [--epochs 20] [--out DIR]
+        [--views 100] [--epochs N] [--run table=out/bench/fit_table] [--out DIR]
 """
 
 from __future__ import annotations
@@ -112,17 +114,32 @@ def measure(name: str, work: Path, args) -> str:
     """Synth, fit, export and score one scene; returns its result line."""
     data, run, mesh_path = work / name / "data", work / name / "run", work / name / "mesh.ply"
     t0 = time.perf_counter()
-    radiance("synth", name, str(data), "--views", str(args.views), "--res", str(args.res))
-    radiance("fit", str(data), "--out", str(run), "--epochs", str(args.epochs), "--no-progress")
+    fitted = dict(args.run).get(name)
+    if fitted is None:
+        radiance("synth", name, str(data), "--views", str(args.views), "--res", str(args.res))
+        epochs = ("--epochs", str(args.epochs)) if args.epochs else ()
+        radiance("fit", str(data), "--out", str(run), *epochs, "--no-progress")
+    else:
+        run = fitted
+    mesh_path.parent.mkdir(parents=True, exist_ok=True)
     radiance("export", str(run), "--mesh", str(mesh_path))
     mesh_points, truth = truth_and_mesh_points(name, mesh_path, args.probe_views, args.probe_res)
     s = surface_scores(mesh_points, truth)
     pct = 100.0 / s["diag"]
-    return (f"{name:7s} {args.views} views {args.res}px {args.epochs} epochs: accuracy {s['accuracy']:.4f} "
+    what = f"run {run}" if fitted else f"{args.views} views {args.res}px {args.epochs or 'default'} epochs"
+    return (f"{name:7s} {what}: accuracy {s['accuracy']:.4f} "
             f"({s['accuracy'] * pct:.2f}%), completeness {s['completeness']:.4f} ({s['completeness'] * pct:.2f}%), "
             f"Chamfer {s['chamfer']:.4f} = {s['chamfer'] * pct:.2f}% of diagonal {s['diag']:.3f}; F-score@1% "
             f"{s['f_score']:.3f} (precision {s['precision']:.3f}, recall {s['recall']:.3f}); "
             f"{time.perf_counter() - t0:.0f} s")
+
+
+def scene_run(text: str) -> tuple[str, Path]:
+    """``SCENE=RUN`` of --run, as (scene, run folder)."""
+    name, sep, run = text.partition("=")
+    if not sep or name not in SCENES or not (Path(run) / "config.json").is_file():
+        raise argparse.ArgumentTypeError(f"{text}: want SCENE=RUN with SCENE one of {', '.join(SCENES)} and RUN a fitted run")
+    return name, Path(run)
 
 
 def main() -> None:
@@ -130,7 +147,9 @@ def main() -> None:
     p.add_argument("--scenes", nargs="*", default=list(SCENES), choices=SCENES)
     p.add_argument("--res", type=int, default=200, help="dataset image size (default 200)")
     p.add_argument("--views", type=int, default=100, help="training views (default 100)")
-    p.add_argument("--epochs", type=int, default=20, help="fit epochs (default 20)")
+    p.add_argument("--epochs", type=int, default=0, help="fit epochs (default: the fit's own schedule)")
+    p.add_argument("--run", type=scene_run, action="append", default=[], metavar="SCENE=RUN",
+                   help="score this fitted run of SCENE instead of fitting one (repeatable)")
     p.add_argument("--probe-views", type=int, default=50, help="views the surfaces are ray cast from (default 50)")
     p.add_argument("--probe-res", type=int, default=128, help="their size in pixels (default 128)")
     p.add_argument("--out", type=Path, help="keep datasets, runs and meshes here (default: a temporary folder)")
