@@ -6,7 +6,8 @@ SCENE/run_state.json records the settings each stage last ran with: a JSON of it
 the RunConfig, the render options, the report's paths).
 
 The fit's settings not given on the command line come from the default schedule (radiance.schedule): a
-training resolution of about 500 px, a 20-minute budget, and the epochs that budget holds. The run holds
+training resolution of about 500 px (coarser where an epoch would exceed a million rays), a 20-minute
+budget, and the epochs that budget holds. The run holds
 SCENE's lock (radiance.files.folder_lock) throughout, so a second ``radiance run`` on it is refused.
 
 A stage is up to date when it finished with the same settings, its outputs all exist, and the oldest of
@@ -181,7 +182,8 @@ def fit_config(o: RunOptions) -> RunConfig:
     if o.res is not None:
         cfg = replace(cfg, downscale=downscale_for(o.scene, o.res))
     elif o.auto_downscale:
-        cfg = replace(cfg, downscale=default_downscale(longest_side(o.scene)))
+        n_train, _, width, height = training_size(o.scene, 1, cfg.holdout_every)
+        cfg = replace(cfg, downscale=default_downscale(longest_side(o.scene), n_train * width * height))
     if o.auto_epochs or not cfg.fit.epochs:
         n_train, _, width, height = training_size(o.scene, cfg.downscale, cfg.holdout_every)
         rays = n_train * width * height

@@ -4,8 +4,10 @@ ends on a laptop, 2 cores, in at most RUN_BUDGET_MINUTES of training) with the p
 - Epochs (any fit without --epochs): the whole epochs nearest DEFAULT_TRAINING_RAYS training rays, at least
   1 and at most MAX_DEFAULT_EPOCHS. 100 views at 200x200 (4 M rays) train 2 epochs; 40 at 100x100, 20.
 - Resolution: LLFF's coarse scale, the whole-number downscale that brings the photos' longest side nearest
-  DEFAULT_LONG_SIDE_PX (4032-pixel phone photos: 8, 504 px; 1280 px video frames: 3, 427 px), unless
-  --res or --downscale says otherwise. A downscale of 2, 4 or 8 also lets JPEGs decode at that scale.
+  DEFAULT_LONG_SIDE_PX (4032-pixel phone photos: 8, 504 px; 1280 px video frames: 3, 427 px), or a coarser
+  one where an epoch would exceed RUN_EPOCH_RAYS training rays, so that the budget holds several epochs
+  on 2 cores (beer's 62 training photos of 711x1265: 8, not 3), unless --res or --downscale says
+  otherwise. A downscale of 2, 4 or 8 also lets JPEGs decode at that scale.
 - Budget: RUN_BUDGET_MINUTES of training unless --budget says otherwise. The fit stops there, evaluates and
   checkpoints the partial epoch, and the renders and the report are made from that checkpoint.
 - Run epochs (unless --epochs is given): the dataset's epochs, or fewer when the budget holds fewer whole
@@ -23,11 +25,15 @@ MAX_DEFAULT_EPOCHS = 20  # the course's last milestone epoch; small datasets tak
 EPOCHS_RULE = f"the epochs nearest {DEFAULT_TRAINING_RAYS / 1e6:g} M training rays, 1 to {MAX_DEFAULT_EPOCHS}"
 DEFAULT_LONG_SIDE_PX = 500  # LLFF trains its forward-facing scenes at 504 x 378 (downscale 8 of 4032 x 3024)
 RUN_BUDGET_MINUTES = 20.0
+# beer at downscale 8 (0.86 M rays an epoch, 9 by default): 27.03 dB held out after 6 epochs, 19 min of
+# training on 2 cores (2026-12-17); at its 500-px downscale of 3 an epoch is 6.2 M rays, over 20 min
+RUN_EPOCH_RAYS = 1_000_000
 # Training rays per second on 2 cores, by what is fitted: "grid" a bounded grid (the 200-pixel table trained
 # at 10-12k on 2026-12-17), "grid+background" a grid with its background grid, as photos are fitted (beer at
-# downscale 8: 3.3-3.5k the same day), "nerf" 94 rays/s at the paper's settings. Rounded down; a kind not
+# downscale 8 with the default schedule, the same day: 4.56k over its first 6 epochs, 2.9k in the first and
+# 7.7k in the sixth as the box clears), "nerf" 94 rays/s at the paper's settings. Rounded down; a kind not
 # listed is assumed to be as slow as the slowest listed.
-ASSUMED_RAYS_PER_S = {"grid": 10000.0, "grid+background": 3000.0, "nerf": 90.0}
+ASSUMED_RAYS_PER_S = {"grid": 10000.0, "grid+background": 4500.0, "nerf": 90.0}
 
 
 def assumed_rate(kind: str) -> float:
@@ -45,9 +51,12 @@ def fit_epochs(requested: int, rays_per_epoch: int) -> int:
     return requested or default_epochs(rays_per_epoch)
 
 
-def default_downscale(longest_px: int) -> int:
-    """The whole-number downscale whose result is nearest DEFAULT_LONG_SIDE_PX along the longest side."""
-    return max(1, math.floor(longest_px / DEFAULT_LONG_SIDE_PX + 0.5))
+def default_downscale(longest_px: int, full_size_rays: int) -> int:
+    """The whole-number downscale whose result is nearest DEFAULT_LONG_SIDE_PX along the longest side, or the
+    smallest coarser one whose epoch holds at most RUN_EPOCH_RAYS rays (``full_size_rays``: the training
+    photos' pixels at full size; a downscale d leaves about full_size_rays / d^2)."""
+    nearest = max(1, math.floor(longest_px / DEFAULT_LONG_SIDE_PX + 0.5))
+    return max(nearest, math.ceil(math.sqrt(full_size_rays / RUN_EPOCH_RAYS)))
 
 
 def budget_epochs(rays_per_epoch: int, budget_minutes: float, kind: str) -> int:

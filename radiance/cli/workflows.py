@@ -11,13 +11,14 @@ from radiance.cli.flags import (add_poses_flags, add_preset_flag, add_render_fla
                                 poses_options, preset_config)
 from radiance.errors import InputError
 from radiance.files import check_writable
-from radiance.schedule import DEFAULT_LONG_SIDE_PX, EPOCHS_RULE, RUN_BUDGET_MINUTES
+from radiance.schedule import DEFAULT_LONG_SIDE_PX, EPOCHS_RULE, RUN_BUDGET_MINUTES, RUN_EPOCH_RAYS
 from radiance.settings import positive_int
 
 log = logging.getLogger(__name__)
 DEMO_GRID = {"grid_res": 96, "batch_rays": 4096}  # pinned grid, 4k-ray batches: more, smaller steps for 100-px photos
 RUN_DEFAULTS = {  # radiance run's own defaults (radiance.schedule), as its --help states them
-    "downscale": f"the whole number that brings the photos' longest side nearest {DEFAULT_LONG_SIDE_PX} px",
+    "downscale": (f"the whole number that brings the photos' longest side nearest {DEFAULT_LONG_SIDE_PX} px, or a "
+                  f"larger one where an epoch would exceed {RUN_EPOCH_RAYS / 1e6:g} M rays"),
     "budget": f"{RUN_BUDGET_MINUTES:g} minutes",
     "epochs": ("as many as the budget holds at an assumed rate, at most the dataset's ("
                f"{EPOCHS_RULE}; tiny: its own 6)")}
@@ -69,7 +70,8 @@ def add_run(sub):
     p.add_argument("--out", required=True, help="scene folder: dataset, run_<model>/ and report.html")
     p.add_argument("--res", type=arg_type(positive_int), metavar="PX",
                    help="fit: train on images whose longest side is at most PX (a whole-number --downscale; "
-                        f"default: the downscale nearest {DEFAULT_LONG_SIDE_PX} px)")
+                        f"default: the downscale nearest {DEFAULT_LONG_SIDE_PX} px, or coarser where an epoch would "
+                        f"exceed {RUN_EPOCH_RAYS / 1e6:g} M rays)")
     add_preset_flag(p, "fit: ")
     add_setting_flags(p, "fit: ", defaults=RUN_DEFAULTS)
     add_poses_flags(p, "poses: ")

@@ -88,10 +88,10 @@ def isosurface(density: np.ndarray, axes: list[np.ndarray], level: float) -> tup
     from skimage.measure import marching_cubes
 
     top = float(density.max())
-    if not top > level:
-        hint = f"try --level {top / 2:.4g}" if top > 0 else "the field is empty: fit longer"
-        raise InputError(f"no surface at level {level:.4g} (the density peaks at {top:.4g}); {hint}")
     spacing = float(axes[0][1] - axes[0][0])
+    if not top > level:
+        raise InputError(f"no surface at level {level:.4g} (the density peaks at {top:.4g}); "
+                         f"{_lower_level_hint(density, spacing, top)}")
     padded = np.pad(density, 1)  # empty space all round: surfaces that reach the box close on it
     verts, faces, _, _ = marching_cubes(padded, level, spacing=(spacing,) * 3)
     lo = np.array([a[0] for a in axes]) - spacing
@@ -103,6 +103,29 @@ def isosurface(density: np.ndarray, axes: list[np.ndarray], level: float) -> tup
     mesh.update_faces(mesh.nondegenerate_faces())
     mesh.remove_unreferenced_vertices()
     return np.asarray(mesh.vertices, dtype=np.float64), np.asarray(mesh.faces, dtype=np.int64)
+
+
+def most_opaque_line(density: np.ndarray, spacing: float) -> float:
+    """Opacity (in [0, 1]) of the most opaque lattice line along x, y or z through a (X, Y, Z) density
+    lattice (1 / world unit) of ``spacing`` world units: 1 - exp(-the largest column sum times spacing)."""
+    depth = max(float(density.sum(axis=k).max()) for k in range(3)) * spacing
+    return 1.0 - math.exp(-depth)
+
+
+def _lower_level_hint(density: np.ndarray, spacing: float, top: float) -> str:
+    """What to do when nothing crosses the level: a lower level, unless the field holds no surface at all.
+
+    A surface that a photo sees makes some ray through the box at least half opaque (the opacity the module
+    docstring's silhouettes are taken at). When no lattice line is, lowering the level would only mesh a haze
+    spread through the box (seen on a 2-epoch fit of 71 photos at 1/8 size: a haze no more than 42 % opaque
+    along any line, the object nowhere in it), so the hint is then to fit longer."""
+    if not top > 0:
+        return "the field is empty: fit longer"
+    line = most_opaque_line(density, spacing)
+    if line < 0.5:
+        return (f"the box holds haze, not a surface (no line through it is more than {100 * line:.0f} % opaque, "
+                "an object the photos see makes one at least 50 %): fit longer")
+    return f"try --level {top / 2:.4g}"
 
 
 def largest_components(vertices: np.ndarray, faces: np.ndarray, min_fraction: float) -> tuple[np.ndarray, np.ndarray]:

@@ -152,7 +152,8 @@ class FitRun:
         ("budget" or "interrupted")."""
         model, opt, rays, fc = self.model, self.opt, self.rays, self.model.cfg.fit
         perm = mi.UInt32(np.random.default_rng([fc.seed, self.epoch]).permutation(rays.count).astype(np.uint32))
-        last_psnr = self.records[-1].psnr if self.records else float("nan")
+        # the last held-out PSNR, once there is one
+        held_out = f" psnr {self.records[-1].psnr:.2f}" if self.records else ""
         for start in range(self.tally.rays, rays.count, self.batch_rays):
             if stop.signum:
                 return "interrupted"
@@ -166,7 +167,7 @@ class FitRun:
             loss_value = float(loss.numpy()[0])  # already evaluated with the step: a plain copy
             self.tally.add(n, loss_value, out)
             self.tally.seconds += time.perf_counter() - t_step
-            bar.set_postfix_str(f"epoch {self.epoch + 1} loss {loss_value:.4f} psnr {last_psnr:.2f} "
+            bar.set_postfix_str(f"epoch {self.epoch + 1} loss {loss_value:.4f}{held_out} "
                                 f"{self.tally.rays / self.tally.seconds / 1e3:.2f}k rays/s", refresh=False)
             bar.update(1)
             if self.on_step is not None:

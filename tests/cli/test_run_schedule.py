@@ -1,5 +1,5 @@
-"""``radiance run``'s default schedule (radiance.schedule): about 500 px, a 20-minute budget and the epochs it
-holds, the plan printed before the fit; and what the run checks and locks before it writes anything."""
+"""``radiance run``'s default schedule (radiance.schedule): about 500 px (coarser where an epoch would exceed
+RUN_EPOCH_RAYS), a 20-minute budget and the epochs it holds, the plan printed before the fit; and what the run checks and locks before it writes anything."""
 
 from __future__ import annotations
 
@@ -18,12 +18,19 @@ from radiance.config import RunConfig
 from radiance.errors import InputError
 from radiance.pipeline import RunOptions, fit_config, run_pipeline
 from radiance.poses import PosesOptions
-from radiance.schedule import (ASSUMED_RAYS_PER_S, RUN_BUDGET_MINUTES, budget_epochs, default_downscale,
-                               default_epochs, fit_epochs, plan_text)
+from radiance.data import training_size
+from radiance.schedule import (ASSUMED_RAYS_PER_S, RUN_BUDGET_MINUTES, RUN_EPOCH_RAYS, budget_epochs,
+                               default_downscale, default_epochs, fit_epochs, plan_text)
 
 
-def test_the_default_downscale_is_the_whole_number_nearest_500_px():
-    assert [default_downscale(n) for n in (4032, 1280, 1000, 720, 400, 100)] == [8, 3, 2, 1, 1, 1]
+def test_the_default_downscale_is_the_whole_number_nearest_500_px_unless_an_epoch_would_be_too_long():
+    few = 100_000  # pixels in all: never more than an epoch holds
+    assert [default_downscale(n, few) for n in (4032, 1280, 1000, 720, 400, 100)] == [8, 3, 2, 1, 1, 1]
+    # beer: 62 training photos of 711 x 1265; 500 px is downscale 3, 6.2 M rays an epoch; 8 holds 0.87 M
+    assert default_downscale(1265, 62 * 711 * 1265) == 8
+    assert 62 * (711 // 8) * (1265 // 8) <= RUN_EPOCH_RAYS < 62 * (711 // 7) * (1265 // 7)
+    assert default_downscale(4032, 53 * 4032 * 3024) == 26  # 53 phone photos of 12 MP: 155 x 116 px
+    assert default_downscale(4032, RUN_EPOCH_RAYS * 64) == 8  # exactly 8^2 epochs' worth: the 500 px rule
 
 
 def test_a_fit_without_epochs_trains_about_8_m_rays_in_whole_epochs():
@@ -48,8 +55,8 @@ def test_the_plan_names_images_rays_epochs_and_the_time_it_expects():
     text = plan_text(62, 71, 240, 426, 1, 20.0, "grid+background")
     rays = 62 * 240 * 426
     assert text.startswith(f"plan: 62 training images of 71 at 240x426 px, {rays / 1e6:.2f} M rays per epoch, "
-                           "1 epoch: about 35 min of training at an assumed 3k rays/s (grid+background)")
-    assert text.endswith(f"the 20-minute budget stops it first, at about {1200 * 3000 / rays:.2g} epochs")
+                           "1 epoch: about 23 min of training at an assumed 4.5k rays/s (grid+background)")
+    assert text.endswith(f"the 20-minute budget stops it first, at about {1200 * 4500 / rays:.2g} epochs")
     assert plan_text(10, 12, 48, 48, 6, 0.0, "grid").endswith("about 14 s of training at an assumed 10k rays/s (grid)")
     assert plan_text(10, 12, 48, 48, 6, 20.0, "grid").endswith("within the 20-minute budget")
 
@@ -70,18 +77,21 @@ def options(tmp_path, cfg: RunConfig, **kwargs) -> RunOptions:
 
 
 def test_fit_config_fills_in_the_schedule_from_the_posed_photos(tmp_path):
-    write_scene(tmp_path / "scene", 16, (1000, 750))  # 14 train (every 8th held out), 500 x 375 at downscale 2
+    # 14 train (every 8th held out): 10.5 M rays at full size; 500 px is downscale 2 (2.6 M rays an epoch),
+    # more than an epoch may hold: 4 (0.66 M)
+    write_scene(tmp_path / "scene", 16, (1000, 750))
     cfg = RunConfig.default()
     cfg.fit.budget_minutes = RUN_BUDGET_MINUTES
     auto = fit_config(options(tmp_path, cfg, auto_downscale=True, auto_epochs=True))
-    rays = 14 * 500 * 375
-    assert auto.downscale == 2
+    n_train, _, width, height = training_size(tmp_path / "scene", 4)
+    rays = n_train * width * height
+    assert auto.downscale == 4 and n_train == 14 and width == 250
     assert auto.fit.epochs == min(default_epochs(rays),
-                                  int(RUN_BUDGET_MINUTES * 60 * ASSUMED_RAYS_PER_S["grid+background"] // rays)) == 1
+                                  int(RUN_BUDGET_MINUTES * 60 * ASSUMED_RAYS_PER_S["grid+background"] // rays)) == 8
     assert cfg.fit.epochs == 0  # the requested config is left as it was (0: sized to the dataset)
     assert fit_config(options(tmp_path, cfg, res=300, auto_epochs=True)).downscale == 4  # at most 300 px
     long = replace(cfg, fit=replace(cfg.fit, budget_minutes=600.0))
-    assert fit_config(options(tmp_path, long, auto_downscale=True, auto_epochs=True)).fit.epochs == 3  # the dataset's
+    assert fit_config(options(tmp_path, long, auto_downscale=True, auto_epochs=True)).fit.epochs == 12  # the dataset's
     full = fit_config(options(tmp_path, cfg))  # 14 x 1000 x 750 rays: one epoch holds 8 M
     assert full.fit.epochs == 1 and full.downscale == 1
     asked = replace(cfg, fit=replace(cfg.fit, epochs=7))

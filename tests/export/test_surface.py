@@ -10,7 +10,8 @@ import pytest
 from sphere_fields import SphereField
 
 from radiance.errors import InputError
-from radiance.export.surface import STEP_OPACITY, default_level, extract_surface, opacity_level
+from radiance.export.surface import (STEP_OPACITY, default_level, density_lattice, extract_surface,
+                                     lattice_axes, most_opaque_line, opacity_level)
 
 
 def test_opacity_level_gives_that_opacity_over_one_step():
@@ -59,9 +60,25 @@ def test_a_surface_that_reaches_the_box_closes_on_it_inside_the_box():
 
 
 def test_no_surface_at_the_level_names_the_level_and_a_lower_one():
-    field = SphereField([((0, 0, 0), 0.5)], slope=1.0)  # peaks at 0.5 per world unit
-    with pytest.raises(InputError, match=r"no surface at level 3 .*try --level 0\.2"):
-        extract_surface(field, level=3.0)
+    field = SphereField([((0, 0, 0), 0.5)], slope=20.0)  # peaks at 10 per world unit, at the centre
+    # a 65-point lattice has a point at the centre; the line through it has optical depth
+    # 20 * (2 * 0.5^2 / 2) = 5, opacity 0.99: an object, which a lower level meshes
+    lattice = density_lattice(field, lattice_axes(field.box_min, field.box_max, 65))
+    assert most_opaque_line(lattice, 2 / 64) == pytest.approx(1 - math.exp(-5.0), abs=0.01)
+    with pytest.raises(InputError, match=r"no surface at level 30 \(the density peaks at 10\); try --level 5$"):
+        extract_surface(field, level=30.0, res=65)
+
+
+def test_no_surface_in_a_haze_says_fit_longer_not_a_lower_level():
+    # density 0.1 (3 - r) over the box [-1, 1]^3: 0.13 to 0.3 per world unit; the line through the centre has
+    # the largest optical depth, 0.1 * (6 - 1) = 0.5, opacity 0.39: a haze, whose isosurface is no object
+    field = SphereField([((0, 0, 0), 3.0)], slope=0.1)
+    lattice = density_lattice(field, lattice_axes(field.box_min, field.box_max, 65))
+    assert most_opaque_line(lattice, 2 / 64) == pytest.approx(1 - math.exp(-0.5), abs=0.01)
+    with pytest.raises(InputError, match=r"peaks at 0\.3\).*haze, not a surface .*than 40 % opaque.*fit longer$") \
+            as caught:
+        extract_surface(field, res=65)
+    assert "--level" not in str(caught.value)
 
 
 def test_fields_without_a_density_lattice_or_in_ndc_are_refused():
