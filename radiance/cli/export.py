@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from radiance.cli.commands import DEVICES
 from radiance.cli.flags import arg_type
+from radiance.export.surface import MIN_COMPONENT
 from radiance.settings import positive_float, positive_int, weight
 
 
@@ -40,8 +41,9 @@ def add_export(sub):
     p.add_argument("--level", type=arg_type(positive_float), metavar="SIGMA",
                    help="density of the isosurface, per world unit (default: where one march step has opacity "
                         "0.05, -ln(0.95) / step)")
-    p.add_argument("--min-component", type=arg_type(fraction), default=0.05, metavar="F",
-                   help="drop mesh pieces smaller in area than F times the largest (default 0.05)")
+    p.add_argument("--min-component", type=arg_type(fraction), default=MIN_COMPONENT, metavar="F",
+                   help="drop mesh pieces whose bounding box's diagonal is under F times the largest piece's "
+                        f"(floaters; default {MIN_COMPONENT:g})")
     p.add_argument("--mesh-res", type=arg_type(lattice_points), metavar="N",
                    help="lattice points along the box's longest axis (default twice the grid's cells)")
     p.add_argument("--device", choices=DEVICES, default="cpu", help="device to evaluate the field on (default cpu)")

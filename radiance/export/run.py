@@ -16,7 +16,7 @@ from radiance.errors import InputError
 from radiance.export import cameras, mesh, mitsuba_scene
 from radiance.export.fitted import Fitted, image_plan, load_fitted, object_box, scene_up
 from radiance.export.outputs import check_file_target, check_folder_target
-from radiance.export.surface import Surface, extract_surface
+from radiance.export.surface import MIN_COMPONENT, Surface, extract_surface
 from radiance.files import write_text
 
 
@@ -55,7 +55,7 @@ def checked_targets(mesh_out=None, points=None, mitsuba=None, transforms=None, c
 
 
 def export_run(run_dir, epoch: int | None = None, mesh_out=None, points=None, mitsuba=None, transforms=None,
-               colmap=None, level: float | None = None, min_component: float = 0.05,
+               colmap=None, level: float | None = None, min_component: float = MIN_COMPONENT,
                mesh_res: int | None = None) -> list[str]:
     """Write the asked-for outputs of the run in ``run_dir`` at checkpoint ``epoch`` (default the newest);
     returns one line per output saying what was written.

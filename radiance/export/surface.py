@@ -35,6 +35,7 @@ from radiance.errors import InputError
 
 STEP_OPACITY = 0.05  # see the module docstring
 CHUNK = 1 << 20  # lattice points per field call
+MIN_COMPONENT = 0.1  # pieces whose extent is under this fraction of the largest's are floaters (largest_components)
 
 
 @dataclass(frozen=True)
@@ -130,13 +131,21 @@ def _lower_level_hint(density: np.ndarray, spacing: float, top: float) -> str:
 
 def largest_components(vertices: np.ndarray, faces: np.ndarray, min_fraction: float) -> tuple[np.ndarray, np.ndarray]:
     """(kept vertex indices (K,) int64, faces (F', 3) renumbered into them): the connected pieces (faces
-    sharing an edge) whose area is at least ``min_fraction`` of the largest piece's."""
+    sharing an edge) whose bounding box's diagonal is at least ``min_fraction`` of the largest piece's.
+    Extent, not area: floaters are a few voxels across, while a real part can be large and still hold little
+    area beside the rest (thin's ball inside its cage: 4% of the area, a third of the extent)."""
     import trimesh
 
     mesh = trimesh.Trimesh(vertices, faces, process=False)
     labels = trimesh.graph.connected_component_labels(mesh.face_adjacency, node_count=len(faces))
-    area = np.bincount(labels, weights=mesh.area_faces)
-    kept_faces = faces[area[labels] >= min_fraction * area.max()]
+    n = labels.max() + 1
+    piece = np.repeat(labels, 3)  # each face corner's piece
+    corners = vertices[faces.ravel()]
+    lo, hi = np.full((n, 3), np.inf), np.full((n, 3), -np.inf)
+    np.minimum.at(lo, piece, corners)
+    np.maximum.at(hi, piece, corners)
+    size = np.linalg.norm(hi - lo, axis=1)
+    kept_faces = faces[size[labels] >= min_fraction * size.max()]
     used = np.unique(kept_faces)
     renumber = np.full(len(vertices), -1, dtype=np.int64)
     renumber[used] = np.arange(len(used))
@@ -181,12 +190,12 @@ def default_level(field) -> float:
     return opacity_level(field.step * field.step_ratio)
 
 
-def extract_surface(field, level: float | None = None, min_component: float = 0.05,
+def extract_surface(field, level: float | None = None, min_component: float = MIN_COMPONENT,
                     res: int | None = None) -> Surface:
     """The coloured isosurface of a voxel field (see the module docstring).
 
-    level: density (1 / world unit), default ``default_level``; min_component: pieces smaller (in area) than
-    this fraction of the largest are dropped; res: lattice points along the box's longest axis (default
+    level: density (1 / world unit), default ``default_level``; min_component: pieces smaller (their bounding
+    box's diagonal) than this fraction of the largest are dropped (largest_components); res: lattice points along the box's longest axis (default
     twice the field's cells there, so that the trilinear field's sharp edges inside a cell show).
     """
     check_meshable(field)

@@ -43,10 +43,20 @@ def test_sphere_surface_lies_at_the_level_radius_with_outward_normals_and_outsid
 def test_small_floaters_are_dropped_unless_asked_to_keep_them():
     field = SphereField([((0, 0, 0), 0.5), ((0.75, 0.75, 0.75), 0.15)], res=32)
     kept = extract_surface(field, min_component=0.0)
-    filtered = extract_surface(field, min_component=0.05)  # the floater: radius 0.07 at the level, 0.03 of the area
+    filtered = extract_surface(field, min_component=0.2)  # at the level radii 0.42 and 0.07: 0.16 of the extent
     far = lambda s: (np.linalg.norm(s.vertices - 0.75, axis=1) < 0.2).sum()  # noqa: E731
     assert far(kept) > 0 and far(filtered) == 0
     assert len(filtered.vertices) < len(kept.vertices)
+
+
+def test_a_part_with_little_area_but_a_real_extent_is_kept_by_default():
+    # at the level, radii 0.52 and 0.10: the small sphere holds 4% of the area (thin's ball inside its cage
+    # held 4.3% and was dropped as a floater when pieces were judged by area) but a fifth of the extent
+    field = SphereField([((-0.2, -0.2, -0.2), 0.6), ((0.7, 0.7, 0.7), 0.186)], res=32)
+    level = default_level(field)
+    assert (field.radius_at(level, 1) / field.radius_at(level, 0)) ** 2 < 0.05
+    surface = extract_surface(field)
+    assert (np.linalg.norm(surface.vertices - 0.7, axis=1) < 0.2).sum() > 0
 
 
 def test_a_surface_that_reaches_the_box_closes_on_it_inside_the_box():
