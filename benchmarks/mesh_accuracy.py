@@ -138,7 +138,8 @@ def scene_run(text: str) -> tuple[str, Path]:
     """``SCENE=RUN`` of --run, as (scene, run folder)."""
     name, sep, run = text.partition("=")
     if not sep or name not in SCENES or not (Path(run) / "config.json").is_file():
-        raise argparse.ArgumentTypeError(f"{text}: want SCENE=RUN with SCENE one of {', '.join(SCENES)} and RUN a fitted run")
+        raise argparse.ArgumentTypeError(f"{text}: want SCENE=RUN, SCENE one of {', '.join(SCENES)} and RUN "
+                                         "a fitted run")
     return name, Path(run)
 
 

@@ -183,7 +183,7 @@ def fit_config(o: RunOptions) -> RunConfig:
         cfg = replace(cfg, downscale=downscale_for(o.scene, o.res))
     elif o.auto_downscale:
         n_train, _, width, height = training_size(o.scene, 1, cfg.holdout_every)
-        cfg = replace(cfg, downscale=default_downscale(longest_side(o.scene), n_train * width * height))
+        cfg = replace(cfg, downscale=default_downscale(max(width, height), n_train * width * height))
     if o.auto_epochs or not cfg.fit.epochs:
         n_train, _, width, height = training_size(o.scene, cfg.downscale, cfg.holdout_every)
         rays = n_train * width * height

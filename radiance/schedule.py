@@ -26,7 +26,8 @@ EPOCHS_RULE = f"the epochs nearest {DEFAULT_TRAINING_RAYS / 1e6:g} M training ra
 DEFAULT_LONG_SIDE_PX = 500  # LLFF trains its forward-facing scenes at 504 x 378 (downscale 8 of 4032 x 3024)
 RUN_BUDGET_MINUTES = 20.0
 # beer at downscale 8 (0.86 M rays an epoch, 9 by default): 27.03 dB held out after 6 epochs, 19 min of
-# training on 2 cores (2026-12-17); at its 500-px downscale of 3 an epoch is 6.2 M rays, over 20 min
+# training on 2 cores (2026-12-17); at its 500-px downscale of 3 an epoch is 6.2 M rays: 22-36 min at the
+# 2.9-4.6k rays/s it ran at before its box cleared (computed, not run)
 RUN_EPOCH_RAYS = 1_000_000
 # Training rays per second on 2 cores, by what is fitted: "grid" a bounded grid (the 200-pixel table trained
 # at 10-12k on 2026-12-17), "grid+background" a grid with its background grid, as photos are fitted (beer at

@@ -195,8 +195,9 @@ def extract_surface(field, level: float | None = None, min_component: float = MI
     """The coloured isosurface of a voxel field (see the module docstring).
 
     level: density (1 / world unit), default ``default_level``; min_component: pieces smaller (their bounding
-    box's diagonal) than this fraction of the largest are dropped (largest_components); res: lattice points along the box's longest axis (default
-    twice the field's cells there, so that the trilinear field's sharp edges inside a cell show).
+    box's diagonal) than this fraction of the largest are dropped (largest_components); res: lattice points
+    along the box's longest axis (default twice the field's cells there, so that the trilinear field's sharp
+    edges inside a cell show).
     """
     check_meshable(field)
     level = default_level(field) if level is None else float(level)

@@ -38,7 +38,7 @@ def edit_json(path, change) -> None:
 @pytest.mark.parametrize("near, far", [(-1.0, 5.0), (0.0, 5.0), (5.0, 2.0), (3.0, 3.0)])
 def test_llff_bounds_must_be_positive_and_ordered(tmp_path, near, far):
     make_llff(tmp_path)
-    rows = np.load(tmp_path / "poses_bounds.npy")
+    rows = np.load(tmp_path / "poses_bounds.npy", allow_pickle=False)
     rows[3, 15:17] = near, far
     np.save(tmp_path / "poses_bounds.npy", rows, allow_pickle=False)
     message = load_error(tmp_path)
@@ -47,7 +47,7 @@ def test_llff_bounds_must_be_positive_and_ordered(tmp_path, near, far):
 
 def test_synth_bounds_are_checked_alike(tmp_path):
     make_synth(tmp_path)
-    rows = np.load(tmp_path / "poses_bounds.npy")
+    rows = np.load(tmp_path / "poses_bounds.npy", allow_pickle=False)
     rows[5, 15] = -2.0
     np.save(tmp_path / "poses_bounds.npy", rows, allow_pickle=False)
     message = load_error(tmp_path)
@@ -56,7 +56,7 @@ def test_synth_bounds_are_checked_alike(tmp_path):
 
 def test_llff_declared_size_must_be_sane(tmp_path):
     make_llff(tmp_path)
-    rows = np.load(tmp_path / "poses_bounds.npy")
+    rows = np.load(tmp_path / "poses_bounds.npy", allow_pickle=False)
     rows[2, [4, 9, 14]] = 13e11, 17e11, 15e11  # h, w, focal: same aspect, same field of view, absurd size
     np.save(tmp_path / "poses_bounds.npy", rows, allow_pickle=False)
     message = load_error(tmp_path)
