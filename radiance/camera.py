@@ -281,19 +281,28 @@ def project(cam: Camera, points: np.ndarray) -> tuple[np.ndarray, np.ndarray, np
     return cam.fx * p[:, 0] / z + cam.cx, cam.fy * p[:, 1] / z + cam.cy, z
 
 
-def orbit_poses(center, radius: float, elevation_deg: float, n: int, up=(0.0, 0.0, 1.0),
-                start_deg: float = 0.0) -> list[np.ndarray]:
-    """``n`` world_from_cam (4, 4) poses evenly on a circle around ``center`` (world z up by default),
-    at ``elevation_deg`` above the horizontal plane, each looking at the centre."""
-    center, up = np.asarray(center, dtype=np.float64), np.asarray(up, dtype=np.float64)
+def orbit_basis(up) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(a, b, up) unit vectors, right-handed: azimuth 0 of orbit_poses along a, 90 degrees along b."""
+    up = np.asarray(up, dtype=np.float64)
     up = up / np.linalg.norm(up)
     a = np.cross(up, [1.0, 0.0, 0.0]) if abs(up[0]) < 0.9 else np.cross(up, [0.0, 1.0, 0.0])
     a /= np.linalg.norm(a)
-    b = np.cross(up, a)
+    return a, np.cross(up, a), up
+
+
+def orbit_poses(center, radius: float, elevation_deg: float, n: int, up=(0.0, 0.0, 1.0),
+                start_deg: float = 0.0, azimuths_deg=None) -> list[np.ndarray]:
+    """``n`` world_from_cam (4, 4) poses evenly on a circle around ``center`` (world z up by default),
+    at ``elevation_deg`` above the horizontal plane, each looking at the centre; or with ``azimuths_deg``
+    one pose at each of those azimuths (orbit_basis) instead."""
+    center = np.asarray(center, dtype=np.float64)
+    a, b, up = orbit_basis(up)
     el = math.radians(elevation_deg)
+    if azimuths_deg is None:
+        azimuths_deg = [start_deg + 360.0 * k / n for k in range(n)]
     poses = []
-    for k in range(n):
-        az = math.radians(start_deg) + 2 * math.pi * k / n
+    for az_deg in azimuths_deg:
+        az = math.radians(az_deg)
         eye = center + radius * (math.cos(el) * (math.cos(az) * a + math.sin(az) * b) + math.sin(el) * up)
         poses.append(look_at(eye, center, up))
     return poses

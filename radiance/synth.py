@@ -35,12 +35,15 @@ from radiance.camera import Camera
 from radiance.errors import InputError
 from radiance.images import linear_to_srgb, write_exr, write_png
 
-RIGS = ("orbit", "hemisphere", "forward")
+RIGS = ("orbit", "hemisphere", "forward", "arc")
 ORBIT_TRAIN_ELEVATIONS_DEG = (15.0, 45.0)  # train views alternate between two rings...
 ORBIT_TEST_ELEVATION_DEG = 30.0  # ...and test views lie on a ring between them: never a training position
 HEMISPHERE_ELEVATION_DEG = (10.0, 85.0)  # above the slab's plane; below 90 so look_at's up stays defined
 FORWARD_DIRECTION = (0.0, -math.cos(math.radians(25.0)), math.sin(math.radians(25.0)))  # target -> plane
 FORWARD_EXTENT = (0.35, 0.25)  # half-size of the camera plane (right, up) per 4 world units of distance
+ARC_SPAN_DEG = 90.0  # an arc in front of a wall: azimuths -135..-45 (cameras on the -y side, facing +y)
+ARC_TRAIN_ELEVATIONS_DEG = (15.0, 40.0)  # train views alternate between two heights along the arc...
+ARC_TEST_ELEVATION_DEG = 27.5  # ...test views lie between them, half an azimuth step from any train view
 SAMPLER = "ldsampler"  # low-discrepancy: 4x fewer samples than independent for the same seed-to-seed PSNR
 SPLITS = ("train", "test")
 
@@ -60,7 +63,9 @@ def rig_poses(rig: str, n: int, distance: float, target, split: str, seed: int) 
     orbit: train on two rings (15 and 45 degrees elevation), test on a ring at 30 degrees, azimuths
     offset by a seeded random angle; hemisphere: directions uniform in solid angle between 10 and 85
     degrees elevation (as NeRF-synthetic), test drawn like train from another stream; forward:
-    LLFF-like, cameras uniform on a small plane facing the target from -y, all with one orientation.
+    LLFF-like, cameras uniform on a small plane facing the target from -y, all with one orientation; arc:
+    a hand-held arc in front of a wall, ARC_SPAN_DEG of azimuth on the -y side, train views evenly along it
+    at two alternating heights, test views between them at a middle height (no seed: a fixed walk).
     distance: world units from ``target`` (x, y, z) to the cameras (to the plane's centre for forward).
     """
     target = np.asarray(target, dtype=np.float64)
@@ -85,6 +90,15 @@ def rig_poses(rig: str, n: int, distance: float, target, split: str, seed: int) 
             m = centre.copy()
             m[:3, 3] += dx * m[:3, 0] - dy * m[:3, 1]  # OpenCV +y is down: -dy moves the camera up
             poses.append(m)
+        return poses
+    if rig == "arc":
+        offset = 0.5 if split == "test" else 0.0
+        poses = []
+        for k in range(n):
+            az = math.radians(-90.0 - 0.5 * ARC_SPAN_DEG + ARC_SPAN_DEG * (k + 0.25 + offset) / n)
+            el = math.radians(ARC_TEST_ELEVATION_DEG if split == "test" else ARC_TRAIN_ELEVATIONS_DEG[k % 2])
+            d = np.array([math.cos(el) * math.cos(az), math.cos(el) * math.sin(az), math.sin(el)])
+            poses.append(camera.look_at(target + distance * d, target))
         return poses
     raise InputError(f"unknown rig {rig!r}; use one of: {', '.join(RIGS)}")
 

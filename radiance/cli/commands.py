@@ -10,6 +10,7 @@ from radiance.cli.flags import (add_poses_flags, add_preset_flag, add_render_fla
 from radiance.errors import InputError
 from radiance.files import check_writable
 from radiance.settings import positive_int, whole_number
+from radiance.synth import RIGS
 
 DEVICES = ("cpu", "cuda")
 
@@ -47,9 +48,9 @@ def add_synth(sub):
                    help="image width and height in pixels, at least 8 (default 200)")
     p.add_argument("--spp", type=arg_type(positive_int), default=None,
                    help="samples per pixel, a power of 4 (4, 16, 64, 256...); default the scene's own (256)")
-    p.add_argument("--rig", choices=["orbit", "hemisphere", "forward"], default="hemisphere",
-                   help="camera rig: two rings and a ring between them, a hemisphere (as NeRF-synthetic), or "
-                        "LLFF-like forward-facing (default hemisphere)")
+    p.add_argument("--rig", choices=list(RIGS), default="hemisphere",
+                   help="camera rig: two rings and a ring between them, a hemisphere (as NeRF-synthetic), "
+                        "LLFF-like forward-facing, or a 90-degree arc in front of a wall (default hemisphere)")
     p.add_argument("--seed", type=arg_type(whole_number), default=0, help="seeds the rig and the renders (default 0)")
     p.add_argument("--device", choices=DEVICES, default="cpu")
 

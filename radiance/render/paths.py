@@ -2,7 +2,8 @@
 
 Pure numpy: cameras (camera.Camera, OpenCV axes: +x right, +y down, +z forward) in, Cameras out; world
 units throughout. The kinds of path (``path_cameras``'s ``path``): an orbit around the object (around a
-synthetic scene's box centre, or along the circle that a real capture's photographer walked); for a
+synthetic scene's box centre, or along the circle that a real capture's photographer walked; photos taken
+along an arc in front of a wall give a sweep along that arc and back, never a circle behind the wall); for a
 forward-facing capture an LLFF-style spiral through the photos' positions; ``cameras``, a smooth path
 through the photos' own cameras in capture order (radiance.render.interpolate); and a nerfstudio
 camera_path.json file (radiance.render.camera_path). Every path camera but a camera_path.json's has the
@@ -15,7 +16,7 @@ import math
 
 import numpy as np
 
-from radiance.camera import Camera, look_at, orbit_poses
+from radiance.camera import Camera, look_at, orbit_basis, orbit_poses
 from radiance.errors import InputError
 from radiance.frame import SceneFrame, centers_and_axes, mean_up
 from radiance.render.camera_path import camera_path_cameras, read_camera_path
@@ -24,6 +25,7 @@ from radiance.render.interpolate import interpolate_poses, motion_knots
 SPIRAL_TURNS, SPIRAL_Z_RATE, SPIRAL_FOCUS_DT = 2, 0.5, 0.75  # LLFF render_path_spiral's defaults
 PATH_KINDS = ("auto", "orbit", "spiral", "cameras")  # or a camera_path.json file
 VIDEO_FPS = 24  # frames per second of every path's GIF and MP4 but a camera_path.json that gives its own
+ARC_GAP_DEG = 90.0  # cameras that leave a wider gap around the object took an arc: the orbit sweeps it
 
 
 def is_path_file(path: str) -> bool:
@@ -72,6 +74,25 @@ def fit_circle(points: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
     return mean + a * axes[0] + b * axes[1], normal, float(math.sqrt(max(c + a * a + b * b, 0.0)))
 
 
+def walked_arc(angles) -> tuple[float, float] | None:
+    """(start, span) in radians of the arc that cameras at ``angles`` (radians, around the object) cover,
+    when they leave a gap wider than ARC_GAP_DEG (an arc in front of a wall, not a walk around); else None.
+    The arc runs counter-clockwise from start to start + span."""
+    a = np.sort(np.mod(np.asarray(angles, np.float64), 2 * math.pi))
+    gaps = np.diff(np.append(a, a[0] + 2 * math.pi))
+    widest = int(np.argmax(gaps))
+    if gaps[widest] <= math.radians(ARC_GAP_DEG):
+        return None
+    return float(a[(widest + 1) % len(a)]), float(2 * math.pi - gaps[widest])
+
+
+def arc_sweep(arc: tuple[float, float], n_frames: int) -> np.ndarray:
+    """(n_frames,) angles from one end of ``arc`` (walked_arc's) to the other and back, slowing at each end."""
+    start, span = arc
+    k = np.arange(n_frames)
+    return start + span * 0.5 * (1 - np.cos(2 * math.pi * k / n_frames))
+
+
 def path_intrinsics(cam: Camera, size: int = 0) -> tuple[float, float, int, int]:
     """(fx, fy, width, height) of render-path cameras: ``cam``'s, resized to ``size`` pixels wide when size > 0
     (principal points are centred)."""
@@ -103,8 +124,9 @@ def orbit_circle(cameras, frame: SceneFrame, around_center: bool = True) -> tupl
 def orbit_path(cameras, frame: SceneFrame, n_frames: int, size: int = 0, around_center: bool = True) -> list[Camera]:
     """``n_frames`` Cameras evenly on orbit_circle(cameras, frame, around_center), each looking at frame.center.
 
-    Frame 0 sits at the first photo's angle and the path turns the way the photographer walked;
-    ``frame.up`` is up in every image. Intrinsics: path_intrinsics(cameras[0], size). Raises ValueError
+    Frame 0 sits at the first photo's angle and the path turns the way the photographer walked; photos
+    taken along an arc (walked_arc) give a path that sweeps the arc and back instead of circling behind
+    what they faced. ``frame.up`` is up in every image. Intrinsics: path_intrinsics(cameras[0], size). Raises ValueError
     when the centres do not define a plane.
     """
     centers = centers_and_axes(cameras)[0]
@@ -116,12 +138,14 @@ def orbit_path(cameras, frame: SceneFrame, n_frames: int, size: int = 0, around_
     e1 /= np.linalg.norm(e1)
     e2 = np.cross(normal, e1)
     rel = centers - middle
-    turn = np.sum(np.diff(np.unwrap(np.arctan2(rel @ e2, rel @ e1))))  # signed angle walked, radians
+    angles = np.arctan2(rel @ e2, rel @ e1)
+    turn = np.sum(np.diff(np.unwrap(angles)))  # signed angle walked, radians
     sign = 1.0 if turn >= 0 else -1.0
+    arc = walked_arc(angles)
+    thetas = arc_sweep(arc, n_frames) if arc else sign * 2 * math.pi * np.arange(n_frames) / n_frames
     fx, fy, w, h = path_intrinsics(cameras[0], size)
     out = []
-    for k in range(n_frames):
-        theta = sign * 2 * math.pi * k / n_frames
+    for theta in thetas:
         eye = middle + radius * (math.cos(theta) * e1 + math.sin(theta) * e2)
         out.append(Camera(look_at(eye, frame.center, frame.up), fx, fy, w / 2, h / 2, w, h))
     return out
@@ -163,7 +187,8 @@ def spiral_path(cameras, bounds: np.ndarray, n_frames: int, size: int = 0, up=No
 
 
 def orbit_cameras(cameras, center, n_frames: int, size: int = 0) -> list[Camera]:
-    """Cameras on a circle around ``center`` at the input cameras' mean elevation and distance.
+    """Cameras on a circle around ``center`` at the input cameras' mean elevation and distance, or where
+    the cameras cover only an arc of it (walked_arc), sweeping that arc and back.
 
     "Up" is mean_up(cameras); intrinsics are path_intrinsics(cameras[0], size). Returns n_frames Cameras,
     looking at the centre.
@@ -173,9 +198,12 @@ def orbit_cameras(cameras, center, n_frames: int, size: int = 0) -> list[Camera]
     offsets = centers_and_axes(cameras)[0] - center
     dist = np.linalg.norm(offsets, axis=1)
     elevation = float(np.degrees(np.mean(np.arcsin(np.clip(offsets @ up / dist, -1, 1)))))
+    a, b, _ = orbit_basis(up)
+    arc = walked_arc(np.arctan2(offsets @ b, offsets @ a))
+    azimuths = None if arc is None else np.degrees(arc_sweep(arc, n_frames))
     fx, fy, w, h = path_intrinsics(cameras[0], size)
     return [Camera(pose, fx, fy, w / 2, h / 2, w, h)
-            for pose in orbit_poses(center, float(dist.mean()), elevation, n_frames, up=up)]
+            for pose in orbit_poses(center, float(dist.mean()), elevation, n_frames, up=up, azimuths_deg=azimuths)]
 
 
 def capture_order(dataset) -> list[Camera]:

@@ -220,6 +220,28 @@ def test_orbit_of_a_wobbly_loop_is_smooth_and_looks_at_the_centre(around_center)
     assert gap[0] < gap[1]
 
 
+def azimuths_deg(points) -> np.ndarray:
+    a, b = basis(UP)
+    rel = np.asarray(points) - CENTER
+    return np.degrees(np.arctan2(rel @ b, rel @ a))
+
+
+@pytest.mark.parametrize("kind", ["photo loop", "synth orbit"])
+def test_an_arc_capture_sweeps_its_arc_instead_of_circling_behind_the_wall(kind):
+    cams = handheld_loop(n=30, arc_deg=90.0)  # azimuths 0..87 deg: a wall stands on the far side
+    f = frame.scene_frame(cams)
+    path = paths.orbit_path(cams, f, 48) if kind == "photo loop" else paths.orbit_cameras(cams, CENTER, 48)
+    walked, swept = azimuths_deg([c.center for c in cams]), azimuths_deg([c.center for c in path])
+    assert walked.min() - 2 < swept.min() < walked.min() + 2 and walked.max() - 2 < swept.max() < walked.max() + 2
+    assert np.all((swept > walked.min() - 5) & (swept < walked.max() + 5))  # never behind the object
+    steps = np.abs(np.diff(np.append(swept, swept[0])))
+    assert steps.max() < 8 and np.sum(steps) == pytest.approx(2 * np.ptp(walked), rel=0.05)  # there and back
+    full = paths.orbit_path(handheld_loop(), f, 48)  # a walk around, for contrast: all the way round
+    assert np.ptp(azimuths_deg([c.center for c in full])) > 340
+    assert paths.walked_arc(np.radians(walked)) is not None and paths.walked_arc(np.radians(
+        azimuths_deg([c.center for c in handheld_loop()]))) is None
+
+
 def test_path_intrinsics_resize_and_centre_the_principal_point():
     cam = Camera(np.eye(4), 100.0, 100.0, 60.0, 40.0, 200, 100)
     assert paths.path_intrinsics(cam) == (100.0, 100.0, 200, 100)
