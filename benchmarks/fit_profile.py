@@ -34,7 +34,7 @@ def main() -> None:
     cfg, ds = load_run(args.run)
     run = open_run(args.run, None, cfg, ds)
     field, opt = run.model.field, run.opt
-    background = resolve_background(cfg, run.scene, run.model)
+    background = resolve_background(cfg, run.scene)
     rays = training_rays(ds)
     perm = mi.UInt32(np.random.default_rng(0).permutation(rays.count).astype(np.uint32))
     n = args.batch_rays

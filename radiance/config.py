@@ -105,10 +105,8 @@ class FitConfig:
     occupancy_every: int = internal(16)
     occupancy_start: float = internal(0.1)
     background: str = setting("auto", "what the rays see past the field: auto (the dataset's own colour, as "
-                                      "synth renders have; else random with a background grid, learned without), white, black, random (a random colour "
-                                      "per ray while training, so every ray must end on a surface the fit "
-                                      "models; rendered over mid grey), or one learned colour",
-                              choices=("auto", "white", "black", "random", "learned"))
+                                      "synth renders have; else learned), white, black, or one learned colour",
+                              choices=("auto", "white", "black", "learned"))
     seed: int = setting(0, "seed of the ray shuffling", parse=whole_number)
     budget_minutes: float = setting(0.0, "stop after this much training time (evaluates and checkpoints the "
                                          "partial epoch)", name="--budget", parse=positive_float, on_resume=True,

@@ -10,16 +10,14 @@ field.cells' trilinear blends of the flat grids; while training under an optimiz
 sparsely (one with a ``touched`` record, train.optim.SparseAdam), they go through the cells the batch
 touches (field.cells.TouchedCells), so gradients and updates never pass over the rest of the grid.
 
-Background (cfg.outer_res > 0): space is contracted as in mip-NeRF 360 and nerfacto (x = (p - centre) /
-outer half-extent; where m = max|x_i| > 1, x -> (2 - 1/m) x / m, so everything out to infinity lands in
-[-2, 2]^3), and a coarse outer density + feature grid over [-2, 2]^3 explains what lies outside the box,
-decoded by the same MLP. The outer half-extent is the box's own (contraction from the box outwards) or a
-larger cube (``outer_half``: the region holding the cameras, so a room's floor and walls get even cells,
-not ever coarser ones). Rays sample it by volume.OuterSpacing: evenly in distance out to ``outer_linear``,
-evenly in disparity beyond, so a floor, walls or a far room are modelled there instead of as floaters
-inside the box (the fit's entropy term on each ray's box-only opacity clears the faint haze the box would
-otherwise keep). An outer sample's raw density is its optical depth directly (softplus(raw + outer_shift)):
-samples are about evenly spaced in contracted space, so one value per sample plays the role of density x step.
+Background (cfg.outer_res > 0): space outside the box is contracted into a shell around it, as in
+mip-NeRF 360 and DVGO v2 (x = (p - centre) / half-extent; where m = max|x_i| > 1, x -> (2 - 1/m) x / m, so
+everything out to infinity lands in the shell between [-1, 1]^3 and [-2, 2]^3), and a coarse outer density + feature grid over
+[-2, 2]^3 explains it, decoded by the same MLP. Rays sample it evenly in disparity, so a floor, walls
+or a far room are modelled there instead of as floaters inside the box (the fit's entropy term on each
+ray's box-only opacity clears the faint haze the box would otherwise keep). An outer sample's raw density is
+its optical depth directly (softplus(raw + outer_shift)): samples are about evenly spaced in contracted
+space, so one value per sample plays the role of density x step.
 
 Forward-facing captures (``ndc``, a frame.NdcSpace): the box is a box of normalized device coordinates
 reaching from the near plane to infinity, so samples uniform in it are linear in disparity (as NeRF's
@@ -41,8 +39,8 @@ from radiance.config import FieldConfig
 from radiance.field.cells import Corners, TouchedCells, blend, corners
 from radiance.field.encoding import positional_encoding
 from radiance.field.mlp import MLP
-from radiance.field.volume import (OuterSpacing, RayOutput, binary_entropy, composite_weights, distortion, march,
-                                   march_unbounded, ndc_rays, ray_sum, sigmoid, softplus, world_t)
+from radiance.field.volume import (RayOutput, binary_entropy, composite_weights, distortion, march, march_unbounded,
+                             ndc_rays, ray_sum, sigmoid, softplus, world_t)
 
 MLP_KEY = "mlp.weights"
 GRID_KEYS = ("density", "features", "outer_density", "outer_features")  # updated sparsely while training
@@ -72,14 +70,11 @@ class VoxelField:
     """Density grid (1 channel) + feature grid (C channels) + MLP colour decoder over a world box.
 
     box_min, box_max: (3,) corners of the modelled region: world space, or NDC when ``ndc`` is given.
-    outer_near, outer_linear: the background samples' OuterSpacing (world units; outer_near 0: 5% of the
-    box's longest side); outer_half: half-side (world units) of the cube around the box's centre where the
-    background grid is linear (0 or less than the box's half-extent: the box's own, per axis).
     """
 
     def __init__(self, cfg: FieldConfig, box_min, box_max, seed: int = 0, step_ratio: float = 0.5,
                  weight_threshold: float = 1e-4, distortion_weight: float = 0.0, outer_near: float = 0.0,
-                 outer_linear: float = 0.0, outer_half: float = 0.0, ndc=None):
+                 ndc=None):
         if ndc is not None and cfg.outer_res > 0:
             raise ValueError("a field in normalized device coordinates has no background grid (outer_res 0)")
         self.cfg = cfg
@@ -104,9 +99,6 @@ class VoxelField:
         # background: outer grid over the contracted shell, sampled from outer_near (world units) outwards
         self.outer = cfg.outer_res > 0
         self.outer_near = outer_near if outer_near > 0 else 0.05 * extent
-        self.outer_linear = float(outer_linear)
-        self.outer_half = float(outer_half)
-        self.spacing = OuterSpacing(self.outer_near, self.outer_linear)
         self.outer_shift = math.log(math.expm1(-math.log(1 - cfg.alpha_init)))
         outer_shape = (cfg.outer_res,) * 3 if self.outer else (2, 2, 2)
         self.outer_occupancy = np.ones(outer_shape, dtype=bool)
@@ -180,7 +172,7 @@ class VoxelField:
 
     def outer_unit(self, p: mi.Point3f) -> mi.Point3f:
         """World points -> the outer grid's unit cube, through the contraction (see the module docstring)."""
-        half = np.maximum(0.5 * (self.box_max - self.box_min), self.outer_half)
+        half = 0.5 * (self.box_max - self.box_min)
         x = (p - mi.Point3f(self.center)) / mi.Point3f(half)
         m = dr.maximum(dr.max(dr.abs(x)), 1.0)
         return ((2.0 - 1.0 / m) * x / m + 2.0) * 0.25
@@ -261,7 +253,7 @@ class VoxelField:
         max_samples = int(math.ceil(diag / step)) + 1
         if self.outer:
             s = march_unbounded(origins, dirs, self.box_min, self.box_max, step, max_samples, self.cfg.outer_samples,
-                                self.spacing, jitter, self.occupied, self.occupied_outer)
+                                self.outer_near, jitter, self.occupied, self.occupied_outer)
         else:
             s = march(origins, dirs, self.box_min, self.box_max, step, max_samples, jitter, self.occupied)
         n_density = dr.width(s.ray)
@@ -304,12 +296,13 @@ class VoxelField:
 
     def _distortion(self, s, w: mi.Float, step: float, diag: float, n_rays: int) -> mi.Float:
         """Distortion loss on a normalised distance: t / diag in the box alone; with the background grid
-        the samples' coordinate s of OuterSpacing (0 at outer_near, 1 at infinity, as mip-NeRF 360's),
-        where each background sample spans 1 / outer_samples and a box sample step * ds/dt."""
+        mip-NeRF 360's s = 1 - outer_near / t (0 at outer_near, 1 at infinity), where each background sample
+        spans 1 / outer_samples (they are evenly spaced in disparity) and a box sample step * ds/dt."""
         if not self.outer:
             return distortion(s.ray, s.t / diag, w, step / diag, n_rays)
-        interval = dr.select(s.outer, 1.0 / self.cfg.outer_samples, step * self.spacing.ds_dt(s.t))
-        return distortion(s.ray, self.spacing.s(s.t), w, interval, n_rays)
+        t = dr.maximum(s.t, 1e-3 * self.outer_near)
+        interval = dr.select(s.outer, 1.0 / self.cfg.outer_samples, step * self.outer_near / dr.square(t))
+        return distortion(s.ray, 1.0 - self.outer_near / t, w, interval, n_rays)
 
     def tv_loss(self, params) -> mi.Float:
         """Total variation of the density grid: the mean over cells and axes of the squared difference to

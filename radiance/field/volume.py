@@ -106,48 +106,11 @@ def _lanes(count: mi.UInt32) -> tuple[mi.UInt32, mi.UInt32]:
     return ray, k
 
 
-@dataclass(frozen=True)
-class OuterSpacing:
-    """Where a ray's background samples lie: evenly in distance t from ``near`` to ``linear`` (world units
-    from the camera), then evenly in disparity (1/t) to infinity, as mip-NeRF 360's and nerfacto's
-    linear-then-disparity spacing; linear <= near is pure disparity from near.
-
-    s(t) is the sample coordinate, 0 at near and 1 at infinity, continuous with its first derivative:
-    with u(t) = t / L for t <= L and 2 - L / t beyond (L = max(linear, near)), s = (u - u0) / (2 - u0).
-    """
-
-    near: float
-    linear: float
-
-    @property
-    def _u0(self) -> float:
-        return self.near / self._length
-
-    @property
-    def _length(self) -> float:
-        return max(self.linear, self.near)
-
-    def s(self, t: mi.Float) -> mi.Float:
-        """Sample coordinate of distances t (may be negative before near)."""
-        u = dr.select(t <= self._length, t / self._length, 2.0 - self._length / dr.maximum(t, self._length))
-        return (u - self._u0) / (2.0 - self._u0)
-
-    def t(self, s: mi.Float) -> mi.Float:
-        """Distance of sample coordinates s in [0, 1) (s(t) inverted)."""
-        u = self._u0 + s * (2.0 - self._u0)
-        return dr.select(u <= 1.0, u * self._length, self._length / (2.0 - dr.minimum(u, 2.0 - 1e-6)))
-
-    def ds_dt(self, t: mi.Float) -> mi.Float:
-        """Rate of s per world unit at distances t."""
-        du = dr.select(t <= self._length, 1.0 / self._length, self._length / dr.square(dr.maximum(t, self._length)))
-        return du / (2.0 - self._u0)
-
-
 def march_unbounded(origins, dirs, box_min, box_max, step: float, max_inner: int, n_outer: int,
-                    spacing: OuterSpacing, jitter: mi.Float, occupied, occupied_outer) -> Samples:
+                    t_near: float, jitter: mi.Float, occupied, occupied_outer) -> Samples:
     """Samples inside the box every ``step`` (as ``march``) and up to ``n_outer`` outside it, evenly spaced
-    in ``spacing``'s coordinate s from its near distance to infinity, merged front to back per ray: a ray
-    that crosses the box gets background samples only behind it, a ray that misses it gets them all along.
+    in disparity (1/t) from ``t_near`` to infinity, merged front to back per ray: a ray that crosses the box
+    gets background samples only behind it, a ray that misses it gets them all along.
 
     Each ray has n_outer + max_inner slots: the outer samples before the box entry, then the box's, then
     the outer samples after its exit (outer samples that fall inside the box are skipped), so the kept
@@ -156,10 +119,12 @@ def march_unbounded(origins, dirs, box_min, box_max, step: float, max_inner: int
     n_rays = dr.width(origins)
     t_in, t_out = ray_box(origins, dirs, box_min, box_max)
     hit = t_in < t_out
-    # outer index k sits at s = (k + jitter) / n_outer: before the box for k < first_in, after it for
-    # k >= first_out
-    first_in = dr.select(hit, dr.clip(dr.ceil(spacing.s(t_in) * n_outer - jitter), 0, n_outer), n_outer)
-    first_out = dr.select(hit, dr.clip(dr.floor(spacing.s(t_out) * n_outer - jitter) + 1, 0, n_outer), n_outer)
+    du = (1.0 / t_near) / n_outer
+    # outer index k sits at disparity (1/t_near) - (k + jitter) du: before the box for k < first_in,
+    # after it for k >= first_out
+    first_in = dr.select(hit, dr.clip(dr.ceil((1.0 / t_near - dr.rcp(t_in)) / du - jitter), 0, n_outer), n_outer)
+    first_out = dr.select(hit, dr.clip(dr.floor((1.0 / t_near - dr.rcp(t_out)) / du - jitter) + 1, 0, n_outer),
+                          n_outer)
     first_in, first_out = mi.UInt32(first_in), mi.UInt32(dr.maximum(first_out, first_in))
     dr.eval(t_in, t_out, first_in, first_out, hit)
     slots = n_outer + max_inner
@@ -172,8 +137,8 @@ def march_unbounded(origins, dirs, box_min, box_max, step: float, max_inner: int
         inner = (s >= a) & (s < a + max_inner)
         k = dr.select(s < a, s, s - max_inner - a + b)
         t_inner = dr.gather(mi.Float, t_in, ray) + (mi.Float(s - a) + j) * step
-        # the last slot can round to s = 1 (t = inf, then NaN): keep it 1% of a slot or more short of it
-        t_outer = spacing.t(dr.minimum((mi.Float(k) + j) / n_outer, 1.0 - 0.01 / n_outer))
+        # the last slot's disparity can round to 0 (t = inf, then NaN): keep it at 1% of a slot or more
+        t_outer = dr.rcp(dr.maximum(1.0 / t_near - (mi.Float(k) + j) * du, 0.01 * du))
         # a ray through the box meets free space before it: background samples only behind the box
         # (samples in front of it let every photo paint floaters just before its camera)
         front = (s < a) & ~dr.gather(mi.Bool, hit, ray)

@@ -36,7 +36,7 @@ from radiance.files import folder_lock, write_text
 from radiance.metrics import psnr, ssim
 from radiance.train.checkpoint import checkpoint_path, latest_epoch, load_checkpoint, restore, save_checkpoint
 from radiance.train.model import Model, Steps
-from radiance.train.optim import background_color, make_optimizer, set_learning_rates, train_background
+from radiance.train.optim import background_color, make_optimizer, set_learning_rates
 from radiance.train.rays import TrainRays, batch_size, training_rays
 from radiance.train.records import EpochTally, FitResult, Metrics, read_metrics, write_metrics
 from radiance.train.registry import build_model, resolve_config
@@ -65,7 +65,7 @@ def train_step(model: Model, opt: Adam, rays: TrainRays, perm, start: int, n: in
     jitter = mi.sample_tea_float32(ids, dr.opaque(mi.UInt32, step))
     model.field.load(opt)
     out = model.field.render(dr.gather(mi.Array3f, rays.origins, ids), dr.gather(mi.Array3f, rays.dirs, ids),
-                             jitter, train_background(opt, background, ids, step))
+                             jitter, background_color(opt, background))
     target = dr.gather(mi.Array3f, rays.rgb, ids)
 
     def colour_error(rgb: mi.Array3f) -> mi.Float:
@@ -210,7 +210,6 @@ def resumed(run: FitRun) -> FitRun:
     state = load_checkpoint(path)
     if has_scene(state):  # placed as the fit first placed it, whatever the dataset now says
         run.scene, run.model = model_at(run.model.cfg, state, None)
-    run.background = resolve_background(run.model.cfg, run.scene, run.model, state)
     run.opt = restore(run.model, state, run.background, path)
     run.epoch, run.step, run.elapsed = epoch, int(state["step"]), float(state["elapsed_s"])
     run.records = [r for r in read_metrics(run.run_dir)
@@ -241,7 +240,7 @@ def fit(dataset: Dataset, cfg: RunConfig, run_dir: Path, resume: bool = False, p
     rays = training_rays(dataset)
     cfg = resolve_config(replace(cfg, fit=replace(cfg.fit, epochs=fit_epochs(cfg.fit.epochs, rays.count))), scene)
     model = build_model(cfg, scene)
-    background = resolve_background(cfg, scene, model)
+    background = resolve_background(cfg, scene)
     batch = batch_size(rays.count, cfg.fit.batch_rays)
     per_epoch = math.ceil(rays.count / batch)
     steps = Steps(per_epoch, per_epoch * cfg.fit.epochs)

@@ -26,7 +26,6 @@ from radiance.train.scene import Scene, scene_box
 SHRINK_ALPHA = 0.05  # per-step opacity from which a coarse cell counts as the object's when the box shrinks
 SHRINK_MARGIN = 0.1  # of the occupied region's longest side, added on every side (plus two coarse cells)
 SHRINK_MIN_GAIN = 0.9  # shrink only when the longest side becomes at most this fraction of the box's
-CAMERA_MARGIN = 1.2  # the background grid is linear over the cameras' cube grown by this factor
 
 
 def outer_resolution(cfg: RunConfig, scene: Scene) -> int:
@@ -35,18 +34,6 @@ def outer_resolution(cfg: RunConfig, scene: Scene) -> int:
     if cfg.field.outer_res >= 0:
         return cfg.field.outer_res
     return 0 if scene.background is not None else 64
-
-
-def background_extent(scene: Scene, box_min, box_max) -> tuple[float, float]:
-    """(outer_half, outer_linear) of the background grid (VoxelField), world units: linear over the cube
-    around the box's centre that holds every camera (CAMERA_MARGIN times their farthest coordinate), as
-    nerfacto scales its cameras into the contraction's linear region, so that the floor and walls around a
-    capture get cells of one size (contracting from the box instead gives a wall 4 box half-sides away
-    cells 16 times as long as those at the box's faces); samples even in distance over that cube's side."""
-    centre = 0.5 * (np.asarray(box_min, float) + np.asarray(box_max, float))
-    farthest = max(float(np.abs(c.center - centre).max()) for c in scene.cameras)
-    half = CAMERA_MARGIN * farthest
-    return half, 2.0 * half
 
 
 def uses_ndc(cfg: RunConfig, scene: Scene) -> bool:
@@ -158,8 +145,7 @@ class GridModel:
                 raise InputError("--outer-res needs a world-box fit: an NDC grid already reaches infinity "
                                  "(or --ndc off)")
             outer_res = 0
-        half, linear = background_extent(scene, box_min, box_max) if outer_res else (0.0, 0.0)
-        return cls._over(cfg, box_min, box_max, space, (near, linear, half), outer_res)
+        return cls._over(cfg, box_min, box_max, space, near, outer_res)
 
     @classmethod
     def from_geometry(cls, cfg: RunConfig, geometry: dict[str, np.ndarray]) -> GridModel:
@@ -168,33 +154,28 @@ class GridModel:
         if "ndc.ref_from_world" in geometry:
             space = frame.NdcSpace(np.asarray(geometry["ndc.ref_from_world"], np.float64),
                                    float(geometry["ndc.near"]), tuple(float(s) for s in geometry["ndc.scale"]))
-        outer = tuple(float(geometry.get(k, 0.0)) for k in ("outer_near", "outer_linear", "outer_half"))
-        model = cls._over(cfg, geometry["box_min"], geometry["box_max"], space, outer, int(geometry["outer_res"]))
+        model = cls._over(cfg, geometry["box_min"], geometry["box_max"], space, float(geometry["outer_near"]),
+                          int(geometry["outer_res"]))
         if "density_scale" in geometry:  # a shrunk box: sigma keeps the unit of the box it started in
             model.field.density_scale = float(geometry["density_scale"])
             model.field.shift = float(geometry["shift"])
         return model
 
     @classmethod
-    def _over(cls, cfg: RunConfig, box_min, box_max, space, outer: tuple[float, float, float],
-              outer_res: int) -> GridModel:
-        """outer: the background grid's (outer_near, outer_linear, outer_half), as VoxelField takes them."""
+    def _over(cls, cfg: RunConfig, box_min, box_max, space, outer_near: float, outer_res: int) -> GridModel:
         fc = cfg.fit
-        near, linear, half = outer
         field = VoxelField(replace(cfg.field, outer_res=outer_res), box_min, box_max, seed=fc.seed,
                            step_ratio=fc.step_ratio, weight_threshold=fc.weight_threshold,
-                           distortion_weight=fc.distortion_weight, outer_near=near, outer_linear=linear,
-                           outer_half=half, ndc=space)
+                           distortion_weight=fc.distortion_weight, outer_near=outer_near, ndc=space)
         return cls(cfg, field)
 
     def geometry(self) -> dict[str, np.ndarray]:
         """Box corners (world, or NDC), the density's unit (density_scale, shift: see VoxelField), the
-        background grid's cells per axis, sample spacing and linear half-extent (world; background_extent),
-        and the NDC space (reference pose, near plane, scale) when there is one."""
+        background grid's cells per axis and near distance (world), and the NDC space (reference pose, near
+        plane, scale) when there is one."""
         f = self.field
         out = {"box_min": f.box_min, "box_max": f.box_max, "outer_res": np.array(f.cfg.outer_res),
-               "outer_near": np.array(f.outer_near), "outer_linear": np.array(f.outer_linear),
-               "outer_half": np.array(f.outer_half), "density_scale": np.array(f.density_scale),
+               "outer_near": np.array(f.outer_near), "density_scale": np.array(f.density_scale),
                "shift": np.array(f.shift)}
         if f.ndc is not None:
             out.update({"ndc.ref_from_world": np.asarray(f.ndc.ref_from_world, np.float64),

@@ -125,28 +125,12 @@ def set_learning_rates(opt: Adam, model: Model, progress: float) -> None:
     opt.set_learning_rate(rates)
 
 
-RANDOM_RENDERED = (0.5, 0.5, 0.5)  # what a field trained over random colours is rendered over: their mean
-
-
 def background_color(opt: Adam, fixed) -> mi.Array3f:
-    """Array3f (width 1) background: the fixed colour, RANDOM_RENDERED for 'random' (a render, not a
-    training step: train_background), or sigmoid of the learned logits in ``opt``."""
-    if fixed == "random":
-        return mi.Array3f(*RANDOM_RENDERED)
+    """Array3f (width 1) background: the fixed colour, or sigmoid of the learned logits in ``opt``."""
     if fixed != "learned":
         return mi.Array3f(*fixed)
     logits = opt["background"]
     return sigmoid(mi.Array3f(*(dr.gather(mi.Float, logits, i) for i in range(3))))
-
-
-def train_background(opt: Adam, fixed, ids: mi.UInt32, step: int) -> mi.Array3f:
-    """The background of one training step's rays ``ids``: for 'random' a uniform random colour per ray and
-    step (as instant-ngp trains: a ray left transparent pays for it, so the fit puts a surface where the photos
-    show one instead of letting a haze blend with a learned colour), else background_color."""
-    if fixed != "random":
-        return background_color(opt, fixed)
-    # 8 TEA rounds: with the default 4, the three channels' streams (adjacent seeds) correlate by ~0.08
-    return mi.Array3f(*(mi.sample_tea_float32(ids, dr.opaque(mi.UInt32, 3 * step + k + 1), 8) for k in range(3)))
 
 
 def _adam_entry(opt: Adam, key: str):

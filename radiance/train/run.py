@@ -76,7 +76,7 @@ def open_run(run_dir: Path, epoch: int | None = None, cfg: RunConfig | None = No
     path = checkpoint_path(run_dir, epoch)
     state = load_checkpoint(path)
     scene, model = model_at(cfg, state, dataset)
-    background = resolve_background(cfg, scene, model, state)
+    background = resolve_background(cfg, scene)
     opt = restore(model, state, background, path)
     model.field.load(opt)
     return RestoredRun(cfg, epoch, scene, model, opt, background_color(opt, background), dataset)

@@ -67,24 +67,17 @@ def scene_box(scene: Scene) -> tuple[np.ndarray, np.ndarray]:
     return center - half, center + half
 
 
-def resolve_background(cfg: RunConfig, scene: Scene, model=None, state: dict | None = None) \
-        -> str | tuple[float, float, float]:
-    """'random', 'learned' or a fixed sRGB colour, from cfg.fit.background ('auto': the scene's own colour,
-    else 'random' for a model with a background grid, whose rays can all end on a surface it models, else
-    'learned'). A checkpoint ``state`` that holds a learned colour (a run fitted before 'auto' meant
-    'random') keeps it: 'learned'."""
+def resolve_background(cfg: RunConfig, scene: Scene) -> str | tuple[float, float, float]:
+    """'learned' or a fixed sRGB colour, from cfg.fit.background ('auto' takes the scene's own)."""
     named = {"white": (1.0, 1.0, 1.0), "black": (0.0, 0.0, 0.0)}
     choice = cfg.fit.background
     if choice == "auto":
         own = scene.background
-        if own is not None:
-            return tuple(float(c) for c in own)
-        outer = getattr(getattr(model, "field", None), "outer", False)
-        return "random" if outer and not (state is not None and "background" in state) else "learned"
-    if choice in ("random", "learned"):
-        return choice
+        return tuple(float(c) for c in own) if own is not None else "learned"
+    if choice == "learned":
+        return "learned"
     if choice not in named:
-        raise InputError(f"unknown background {choice!r}; use auto, white, black, random or learned")
+        raise InputError(f"unknown background {choice!r}; use auto, white, black or learned")
     return named[choice]
 
 

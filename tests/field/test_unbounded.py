@@ -7,7 +7,7 @@ import numpy as np
 from radiance.config import FieldConfig
 from radiance.field.cells import corners
 from radiance.field.grid import VoxelField
-from radiance.field.volume import OuterSpacing, march_unbounded
+from radiance.field.volume import march_unbounded
 
 
 def everywhere(p):
@@ -21,7 +21,7 @@ def test_unbounded_march_is_front_to_back_and_puts_background_behind_the_box():
     d = rng.normal(size=(n, 3))
     d /= np.linalg.norm(d, axis=1, keepdims=True)
     s = march_unbounded(mi.Array3f(o.T.astype(np.float32)), mi.Array3f(d.T.astype(np.float32)), [-1, -1, -1],
-                        [1, 1, 1], 0.1, 40, n_outer, OuterSpacing(t_near, 0.0), mi.Float(rng.random(n).astype(np.float32)),
+                        [1, 1, 1], 0.1, 40, n_outer, t_near, mi.Float(rng.random(n).astype(np.float32)),
                         everywhere, everywhere)
     ray, t, outer = np.asarray(s.ray), np.asarray(s.t), np.asarray(s.outer)
     assert np.all(np.diff(ray) >= 0)
@@ -58,53 +58,11 @@ def test_last_background_sample_stays_finite_for_any_jitter():
     o = np.tile([[0.0, 0.0, 5.0]], (n, 1)).astype(np.float32)
     d = np.tile([[0.0, 0.6, 0.8]], (n, 1)).astype(np.float32)  # misses the box: every slot is background
     jitter = mi.Float(np.float32(1 - 2 ** -24) * np.ones(n, np.float32))  # (k + j) du rounds to 1 / t_near
-    s = march_unbounded(mi.Array3f(o.T), mi.Array3f(d.T), [-1, -1, -1], [1, 1, 1], 0.1, 40, 64, OuterSpacing(2.5, 0.0), jitter,
+    s = march_unbounded(mi.Array3f(o.T), mi.Array3f(d.T), [-1, -1, -1], [1, 1, 1], 0.1, 40, 64, 2.5, jitter,
                         everywhere, everywhere)
     field = VoxelField(FieldConfig(grid_res=8, grid_res_start=8, features=2, hidden=8, outer_res=8), [-1] * 3, [1] * 3)
     p = mi.Point3f(o[0]) + mi.Point3f(d[0]) * s.t
     assert np.all(np.isfinite(np.asarray(s.t))) and np.all(np.isfinite(np.asarray(field.outer_unit(p))))
-
-
-def test_outer_spacing_is_even_in_distance_then_in_disparity_and_inverts():
-    near, linear = 0.5, 4.0
-    spacing = OuterSpacing(near, linear)
-    t = np.concatenate([np.linspace(near, linear, 50), np.geomspace(linear, 1e5, 50)]).astype(np.float32)
-    s = np.asarray(spacing.s(mi.Float(t)))
-    assert abs(s[0]) < 1e-6 and s[-1] > 0.9999 and np.all(np.diff(s) >= 0)
-    back = np.asarray(spacing.t(mi.Float(s)))  # s(t) inverted (float32 s near 1 holds fewer digits of t)
-    np.testing.assert_allclose(back[t < 1e3], t[t < 1e3], rtol=1e-4)
-    lin = s[:50]  # even in distance up to `linear` ...
-    np.testing.assert_allclose(np.diff(lin), np.diff(lin).mean(), rtol=1e-3)
-    far = t[50:]  # ... then even in disparity: s is affine in 1 / t, with the same slope at the joint
-    slope = np.polyfit(1 / far, s[50:], 1)[0]
-    np.testing.assert_allclose(np.asarray(spacing.ds_dt(mi.Float([linear * 0.999, linear * 1.001]))),
-                               -slope / linear ** 2, rtol=1e-2)
-    np.testing.assert_allclose(np.diff(lin) / np.diff(t[:50]), -slope / linear ** 2, rtol=1e-3)
-    pure = OuterSpacing(near, 0.0)  # no linear part: disparity from `near`, as mip-NeRF 360's s
-    np.testing.assert_allclose(np.asarray(pure.s(mi.Float(t))), 1 - near / t, atol=1e-6)
-
-
-def test_march_spaces_background_samples_evenly_out_to_the_linear_distance():
-    n, n_outer = 8, 32
-    o = np.tile([[0.0, 0.0, 5.0]], (n, 1)).astype(np.float32)
-    d = np.tile([[0.0, 0.6, 0.8]], (n, 1)).astype(np.float32)  # misses the box: every slot is background
-    spacing = OuterSpacing(0.5, 6.0)
-    s = march_unbounded(mi.Array3f(o.T), mi.Array3f(d.T), [-1, -1, -1], [1, 1, 1], 0.1, 40, n_outer, spacing,
-                        dr.full(mi.Float, 0.5, n), everywhere, everywhere)
-    t = np.asarray(s.t)[np.asarray(s.ray) == 0]
-    assert len(t) == n_outer
-    even = t[t < 6.0]  # u0 = 1/12: (1 - u0) / (2 - u0) of the samples before 6 units, 11/23 * 32 = 15.3
-    assert len(even) == 15 and np.allclose(np.diff(even), 6.0 * (2 - 0.5 / 6) / n_outer, rtol=1e-4)
-    assert np.all(np.diff(t[t > 6.0]) > np.diff(even).max())  # sparser beyond
-
-
-def test_background_grid_is_linear_over_its_half_extent_and_contracts_beyond():
-    cfg = FieldConfig(grid_res=8, grid_res_start=8, features=2, hidden=8, outer_res=8)
-    field = VoxelField(cfg, [0, 0, 0], [2, 2, 2], outer_half=4.0)  # box half 1, linear out to 4 from (1, 1, 1)
-    pts = np.array([[1, 1, 1], [3, 1, 1], [5, 1, -3], [1, 1 + 8.0, 1]], dtype=np.float32)
-    u = np.asarray(field.outer_unit(mi.Point3f(pts.T))).T
-    np.testing.assert_allclose(u[:3], (((pts[:3] - 1) / 4.0) + 2) / 4, atol=1e-6)  # even cells out to 4
-    np.testing.assert_allclose(u[3], [0.5, (2 - 1 / 2) / 4 + 0.5, 0.5], atol=1e-6)  # 2 half-extents out
 
 
 def test_distortion_with_a_background_grid_uses_normalised_disparity():

@@ -97,26 +97,3 @@ def test_fit_records_the_shrunk_box_and_a_restored_run_renders_with_it(data, tmp
     scores = [psnr(render_image(field, ds.cameras[i], restored.background, cfg.render.chunk_rays)[0], ds.images[i])
               for i in ds.test]
     assert np.mean(scores) == pytest.approx(read_metrics(out)[-1].psnr, abs=0.05)
-
-
-def test_background_grid_is_linear_over_the_cameras_and_the_checkpoint_keeps_it(tmp_path):
-    from radiance.camera import Camera, look_at
-    from radiance.config import RunConfig
-    from radiance.train.grid_model import CAMERA_MARGIN, GridModel, background_extent
-    from radiance.train.scene import Scene
-
-    eyes = [(3.0, 0.0, 1.0), (0.0, -2.0, 2.5), (-1.0, 1.0, 0.5)]
-    cams = tuple(Camera(look_at(e, (0, 0, 0.5)), 40.0, 40.0, 16.0, 16.0, 32, 32) for e in eyes)
-    scene = Scene(tmp_path, "llff", cams, bbox=np.array([[-1, -1, -0.5], [1, 1, 1.5]]),
-                  bounds=np.array([[1.0, 6.0]] * 3))
-    half, linear = background_extent(scene, *scene.bbox)
-    assert half == pytest.approx(CAMERA_MARGIN * 3.0) and linear == pytest.approx(2 * half)  # x = 3 from (0, 0, 0.5)
-    cfg = RunConfig.tiny()
-    cfg.field.outer_res = 8
-    model = GridModel.build(cfg, scene)
-    assert (model.field.outer_half, model.field.outer_linear) == (pytest.approx(half), pytest.approx(linear))
-    again = GridModel.from_geometry(model.cfg, model.geometry())
-    assert (again.field.outer_half, again.field.outer_linear, again.field.outer_near) == \
-        (model.field.outer_half, model.field.outer_linear, model.field.outer_near)
-    wall = mi.Point3f([0.0, 3.5], [0.0, 0.0], [0.5, 0.5])  # inside the cameras' cube: in its even cells
-    np.testing.assert_allclose(np.asarray(again.field.outer_unit(wall))[0], [0.5, 0.5 + 3.5 / half / 4], atol=1e-6)

@@ -115,32 +115,3 @@ def test_grid_grows_on_schedule_and_switches_entropy_on_late():
     assert model.field.entropy_on and model.field.res == 32
     assert tuple(opt["density"].shape[:3]) == model.field.shape
     assert math.isclose(model.learning_rates(0.0)["density"], model.cfg.fit.lr_grid)
-
-
-def test_photos_train_over_a_random_colour_per_ray_and_render_over_its_mean(tmp_path):
-    from pathlib import Path
-
-    from radiance.train.optim import RANDOM_RENDERED, background_color, train_background
-    from radiance.train.scene import Scene, resolve_background
-
-    cfg = RunConfig.tiny()
-    photos, render = Scene(Path(tmp_path), "colmap", ()), Scene(Path(tmp_path), "synth", (), background=np.ones(3))
-    outer = tiny_grid(outer_res=4)
-    assert resolve_background(cfg, photos, outer) == "random" and resolve_background(cfg, render, outer) == (1, 1, 1)
-    assert resolve_background(cfg, photos, tiny_grid()) == "learned"  # no background grid: nothing far to end on
-    old_run = {"background": np.zeros(3, np.float32)}  # fitted when photos learned one colour: it keeps it
-    assert resolve_background(cfg, photos, outer, old_run) == "learned"
-    assert resolve_background(cfg, photos, outer, {}) == "random"
-    model = tiny_grid()
-    opt = make_optimizer(model, model.field.initial_params(), "random")
-    assert "background" not in opt  # nothing to learn
-    ids = dr.arange(mi.UInt32, 4096)
-    a = np.asarray(train_background(opt, "random", ids, 7))
-    b = np.asarray(train_background(opt, "random", ids, 8))
-    assert a.shape == (3, 4096) and 0 <= a.min() and a.max() < 1
-    assert abs(a.mean() - 0.5) < 0.02 and abs(np.corrcoef(a[0], a[1])[0, 1]) < 0.05  # uniform, channels apart
-    assert np.abs(a - b).mean() > 0.2  # another colour every step
-    np.testing.assert_array_equal(a, np.asarray(train_background(opt, "random", ids, 7)))  # seeded by step
-    np.testing.assert_allclose(np.asarray(background_color(opt, "random")).ravel(), RANDOM_RENDERED)
-    fixed = np.asarray(train_background(opt, (1.0, 0.0, 0.0), ids, 7)).ravel()
-    np.testing.assert_allclose(fixed, [1.0, 0.0, 0.0])
