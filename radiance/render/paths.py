@@ -126,8 +126,8 @@ def orbit_path(cameras, frame: SceneFrame, n_frames: int, size: int = 0, around_
 
     Frame 0 sits at the first photo's angle and the path turns the way the photographer walked; photos
     taken along an arc (walked_arc) give a path that sweeps the arc and back instead of circling behind
-    what they faced. ``frame.up`` is up in every image. Intrinsics: path_intrinsics(cameras[0], size). Raises ValueError
-    when the centres do not define a plane.
+    what they faced. ``frame.up`` is up in every image. Intrinsics: path_intrinsics(cameras[0], size).
+    Raises ValueError when the centres do not define a plane.
     """
     centers = centers_and_axes(cameras)[0]
     middle, normal, radius = orbit_circle(cameras, frame, around_center)
