@@ -7,6 +7,7 @@ and 32 dB, the PSNR at the end of the schedule against the targets (30 dB within
 end, <= 15 min of training), training rays and samples per second, and peak memory. Usage:
 
     .venv/bin/python benchmarks/fit_speed.py [--epochs N] [--grid-res N] [--data out/bench/table200] [--preset default]
+        [--fit-args "--entropy 0.01"]
 
 With no --epochs and no --grid-res the fit runs its default schedule (epochs sized to the dataset: 2 here;
 the grid from the pixel footprint: 147 here).
@@ -16,6 +17,7 @@ from __future__ import annotations
 
 import argparse
 import resource
+import shlex
 import shutil
 import sys
 import time
@@ -37,6 +39,7 @@ def parse() -> argparse.Namespace:
     p.add_argument("--grid-res", type=int, default=0,
                    help="final grid (default 0: the fit's own choice, one voxel per pixel footprint, 147 here; "
                         "the README's earlier figures used 160)")
+    p.add_argument("--fit-args", default="", help="more `radiance fit` options, for an A/B run (e.g. \"--entropy 0.01\")")
     return p.parse_args()
 
 
@@ -67,7 +70,7 @@ def main() -> int:
     grid = ["--grid-res", str(args.grid_res)] if args.grid_res > 0 and args.preset == "default" else []
     epochs = ["--epochs", str(args.epochs)] if args.epochs > 0 else []
     if radiance(["fit", str(data), "--out", str(run), "--preset", args.preset, "--no-progress", "--eval-every",
-                 str(args.eval_every), *epochs, *grid]):
+                 str(args.eval_every), *epochs, *grid, *shlex.split(args.fit_args)]):
         return 1
     wall = time.perf_counter() - t0
     from radiance.train.records import read_metrics

@@ -33,10 +33,11 @@ class FieldConfig:
         the object, at most AUTO_GRID_RES_MAX.
     grid_res_start: voxels along the longest axis at the start (0: AUTO_START_FRACTION x grid_res); the
         grid grows in steps up to grid_res (coarse to fine).
-    features: channels of the feature grid; hidden/layers: width and count of the decoder's hidden layers.
+    features: channels of the feature grid (at least 3: the first three are the colour logits);
+        hidden/layers: width and count of the decoder's hidden layers.
     view_freqs: positional-encoding frequencies of the viewing direction fed to the decoder.
     alpha_init: opacity of one first-resolution march step in an untrained grid (sets the softplus shift;
-        small = empty). Keep it above FitConfig.weight_threshold, or no sample reaches the colour MLP.
+        small = empty). Keep it above FitConfig.weight_threshold, or no sample is coloured.
     outer_res: -1 (the default) is auto: 64 for photos, 0 for datasets with a known background colour
         such as synth renders; outer_samples: the background grid's samples per ray.
     box: the region the fit chose to model, box_min then box_max (6 world-space floats), recorded when
@@ -71,7 +72,7 @@ class FitConfig:
 
     upsample_epochs: epochs (fractions allowed) after which the grid doubles, until grid_res.
     step_ratio: ray-march step in voxels of the current grid.
-    weight_threshold: samples whose compositing weight is below this skip the colour MLP.
+    weight_threshold: samples whose compositing weight is below this are not coloured (no feature lookup).
     occupancy_threshold: a cell is empty when its (dilated) per-step opacity is below this.
     occupancy_every: steps between occupancy-grid refreshes; occupancy_start: epochs before the first.
     distortion_weight, entropy_weight: -1 (the default) is auto: AUTO_DISTORTION / AUTO_ENTROPY when a

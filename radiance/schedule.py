@@ -25,16 +25,16 @@ MAX_DEFAULT_EPOCHS = 20  # the course's last milestone epoch; small datasets tak
 EPOCHS_RULE = f"the epochs nearest {DEFAULT_TRAINING_RAYS / 1e6:g} M training rays, 1 to {MAX_DEFAULT_EPOCHS}"
 DEFAULT_LONG_SIDE_PX = 500  # LLFF trains its forward-facing scenes at 504 x 378 (downscale 8 of 4032 x 3024)
 RUN_BUDGET_MINUTES = 20.0
-# beer at downscale 8 (0.86 M rays an epoch, 9 by default): 27.03 dB held out after 6 epochs, 19 min of
-# training on 2 cores (2026-12-17); at its 500-px downscale of 3 an epoch is 6.2 M rays: 22-36 min at the
-# 2.9-4.6k rays/s it ran at before its box cleared (computed, not run)
+# beer at downscale 8 (0.86 M rays an epoch, 9 by default): 28.58 dB held out after 9 epochs, 17 min of
+# training on 2 cores (2026-12-17); at its 500-px downscale of 3 an epoch is 6.2 M rays: 10-21 min at the
+# 5.0-10.0k rays/s it ran at (computed, not run)
 RUN_EPOCH_RAYS = 1_000_000
-# Training rays per second on 2 cores, by what is fitted: "grid" a bounded grid (the 200-pixel table trained
-# at 10-12k on 2026-12-17), "grid+background" a grid with its background grid, as photos are fitted (beer at
-# downscale 8 with the default schedule, the same day: 4.56k over its first 6 epochs, 2.9k in the first and
-# 7.7k in the sixth as the box clears), "nerf" 94 rays/s at the paper's settings. Rounded down; a kind not
-# listed is assumed to be as slow as the slowest listed.
-ASSUMED_RAYS_PER_S = {"grid": 10000.0, "grid+background": 4500.0, "nerf": 90.0}
+# Training rays per second on 2 cores, by what is fitted: "grid" a bounded grid (on 2026-12-17 with deferred
+# shading the 200-pixel glossy scene trained at 13.7k, the table at 11.3k), "grid+background" a grid with its
+# background grid, as photos are fitted (`radiance run` on beer, the same evening: 7.5k over its 9 epochs,
+# 5.0-6.0k in the first three and 9.8-10.0k from the sixth as the box clears), "nerf" 94 rays/s at the
+# paper's settings. Rounded down; a kind not listed is assumed to be as slow as the slowest listed.
+ASSUMED_RAYS_PER_S = {"grid": 11000.0, "grid+background": 7000.0, "nerf": 90.0}
 
 
 def assumed_rate(kind: str) -> float:

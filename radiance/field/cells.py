@@ -47,6 +47,16 @@ def corners(u: mi.Point3f, shape: tuple[int, int, int]) -> Corners:
     return Corners(index, weight)
 
 
+def owned(flat):
+    """An evaluated copy of the flat array ``flat`` in memory Dr.Jit allocated. An array that wraps numpy's
+    memory is gathered one float at a time (Dr.Jit cannot rely on its alignment for packet loads): measured
+    12x slower for contiguous 4-float gathers, 2.4x for random ones; grids and moments from checkpoints
+    come from numpy."""
+    own = flat * dr.opaque(type(flat), 1.0)  # a copy Dr.Jit cannot elide
+    dr.eval(own)
+    return own
+
+
 def packet(channels: int):
     """(type, packets per cell) of a grid of ``channels`` channels: channels are gathered 4 at a time (one
     vector load and, backwards, one vector scatter) where 4 divides them, else one at a time."""

@@ -4,7 +4,13 @@ Grids are tensors (Z, Y, X, C) with values at cell centres, looked up trilinearl
 cube of the box (Dr.Jit texture convention). Density is activated after interpolation,
 sigma = softplus(raw + shift) * density_scale (1 / world unit), as in DVGO: interpolating the raw value
 and then activating gives sharp surfaces inside a cell. ``shift`` makes an untrained grid almost empty
-(opacity ``alpha_init`` per march step). Colour = sigmoid(MLP(features, PE(view direction))).
+(opacity ``alpha_init`` per march step). Colour is shaded deferred, after SNeRG: the decoder runs once per
+ray, on the ray's weight-averaged feature vector and PE(view direction), and its output shifts the colour
+logits of every coloured sample of the ray (the first three feature channels): colour = sigmoid(logits +
+shift), composited. One decoder pass per ray instead of one per sample (16-18 per ray on the 200-pixel
+table, where the decoder was a quarter of a training step); each sample's colour stays in [0, 1], so a
+haze cannot paint a colour an opaque surface would (an unbounded shift added to the composited colour let
+half-covered rays fit the photos).
 The optimizer owns the parameters; ``load`` hands them to the field before each render. Lookups are
 field.cells' trilinear blends of the flat grids; while training under an optimizer that updates the grids
 sparsely (one with a ``touched`` record, train.optim.SparseAdam), they go through the cells the batch
@@ -36,13 +42,14 @@ import numpy as np
 from scipy.ndimage import maximum_filter
 
 from radiance.config import FieldConfig
-from radiance.field.cells import Corners, TouchedCells, blend, corners
+from radiance.field.cells import Corners, TouchedCells, blend, corners, owned
 from radiance.field.encoding import positional_encoding
 from radiance.field.mlp import MLP
 from radiance.field.volume import (RayOutput, binary_entropy, composite_weights, distortion, march, march_unbounded,
                              ndc_rays, ray_sum, sigmoid, softplus, world_t)
 
 MLP_KEY = "mlp.weights"
+MIN_SHADED_OPACITY = 1e-3  # a ray's mean feature vector divides by its opacity, at least this
 GRID_KEYS = ("density", "features", "outer_density", "outer_features")  # updated sparsely while training
 
 
@@ -77,6 +84,8 @@ class VoxelField:
                  ndc=None):
         if ndc is not None and cfg.outer_res > 0:
             raise ValueError("a field in normalized device coordinates has no background grid (outer_res 0)")
+        if cfg.features < 3:
+            raise ValueError(f"the feature grid needs at least 3 channels (the colour logits), not {cfg.features}")
         self.cfg = cfg
         self.ndc = ndc
         self.step_ratio = step_ratio  # march step, in voxels of the current grid
@@ -203,12 +212,18 @@ class VoxelField:
                                                                           self.outer_occupancy.shape)))
 
     def color(self, p: mi.Point3f, d: mi.Array3f, outer: mi.Bool | None = None) -> mi.Array3f:
-        """Colour (sRGB-encoded, [0, 1]) at world points seen along unit directions d; ``outer`` marks
-        points decoded from the outer grid's features."""
+        """Colour (sRGB-encoded, [0, 1]) at world points seen along unit directions d, as an opaque surface
+        there renders it (one sample of weight 1, see render); ``outer`` marks points decoded from the outer
+        grid's features."""
         feats = self.features(p, outer)
+        return sigmoid(mi.Array3f(feats[0], feats[1], feats[2]) + self.shading(feats, d))
+
+    def shading(self, feats: list[mi.Float], d: mi.Array3f) -> mi.Array3f:
+        """The view-dependent shift of the colour logits: the decoder on feature vectors (C Floats, one per
+        ray or point) and the positional encoding of unit view directions d."""
         view = positional_encoding([d.x, d.y, d.z], self.cfg.view_freqs, interleaved=True)
         out = self.mlp(self.mlp_weights, [*feats, *view])
-        return sigmoid(mi.Array3f(out[0], out[1], out[2]))
+        return mi.Array3f(out[0], out[1], out[2])
 
     # ------------------------------------------------------------ occupancy
     def cell_alpha(self, params) -> np.ndarray:
@@ -273,17 +288,21 @@ class VoxelField:
             # faint samples near infinity dominate)
             mean_t = depth / dr.maximum(opacity, 1e-6)
             depth = opacity * world_t(nd, mean_t, self.ndc.near)
-        # Only samples that contribute get the MLP (the costly part): compact them.
+        # Only samples that contribute are coloured: compact them. The decoder runs once per ray, on the
+        # ray's mean feature vector (deferred shading); its output shifts each sample's colour logits.
         sel = dr.compress(dr.detach(w) > self.weight_threshold)
         n_color = dr.width(sel)
         rgb = dr.zeros(mi.Array3f, n_rays)
         if n_color:
             ray_c = dr.gather(mi.UInt32, s.ray, sel)
             outer = dr.gather(mi.Bool, s.outer, sel) if self.outer else None
-            view = d if self.ndc is None else dr.gather(mi.Array3f, view_dirs, s.ray)
-            c = self.color(dr.gather(mi.Array3f, p, sel), dr.gather(mi.Array3f, view, sel), outer)
+            feats = self.features(dr.gather(mi.Array3f, p, sel), outer)
             w_c = dr.gather(mi.Float, w, sel, mode=dr.ReduceMode.Local)  # Local: see render.sum_before
-            rgb = ray_sum(w_c * c, ray_c, n_rays)
+            dr.eval(feats, w_c)  # once, not in each sum's kernel
+            norm = dr.rcp(dr.maximum(opacity, MIN_SHADED_OPACITY))
+            shift = self.shading([ray_sum(w_c * f, ray_c, n_rays) * norm for f in feats], view_dirs)
+            logits = mi.Array3f(feats[0], feats[1], feats[2]) + dr.gather(mi.Array3f, shift, ray_c)
+            rgb = ray_sum(w_c * sigmoid(logits), ray_c, n_rays)
         rgb = rgb + (1.0 - opacity) * background
         spread = entropy = None
         if self.distortion_weight > 0 and dr.grad_enabled(w):
@@ -349,16 +368,21 @@ class VoxelField:
         weights = type(current)(state["mlp"].astype(np.float32))
         if dr.width(weights) != dr.width(current):
             raise ValueError(f"MLP has {dr.width(weights)} weights, the config needs {dr.width(current)}")
-        params = {"density": mi.TensorXf(state["density"].astype(np.float32)),
-                  "features": mi.TensorXf(state["features"].astype(np.float32)), MLP_KEY: weights}
+        params = {"density": owned_tensor(state["density"]), "features": owned_tensor(state["features"]),
+                  MLP_KEY: weights}
         if self.outer:
             if "outer_density" not in state:
                 raise ValueError("the checkpoint has no background grid, the config asks for one")
             self.outer_occupancy = np.asarray(state["outer_occupancy"], dtype=bool)
             self._outer_occ_array = mi.Bool(self.outer_occupancy.ravel())
-            params.update(outer_density=mi.TensorXf(state["outer_density"].astype(np.float32)),
-                          outer_features=mi.TensorXf(state["outer_features"].astype(np.float32)))
+            params.update(outer_density=owned_tensor(state["outer_density"]),
+                          outer_features=owned_tensor(state["outer_features"]))
         return params
+
+
+def owned_tensor(array: np.ndarray) -> mi.TensorXf:
+    """A float32 tensor of ``array`` in memory of Dr.Jit's own (field.cells.owned: fast packet lookups)."""
+    return mi.TensorXf(owned(mi.Float(np.ascontiguousarray(array, dtype=np.float32).ravel())), array.shape)
 
 
 def by_region(outer: mi.Bool | None, p: mi.Point3f, inner: Callable, far: Callable) -> list[mi.Float]:

@@ -22,7 +22,7 @@ import mitsuba as mi
 import numpy as np
 from drjit.opt import Adam
 
-from radiance.field.cells import TouchedCells, packet
+from radiance.field.cells import TouchedCells, owned, packet
 from radiance.field.volume import sigmoid
 from radiance.train.model import Model, decay_scale
 
@@ -53,10 +53,7 @@ class SparseAdam(Adam):
         if key in self.sparse:  # held detached (the render differentiates gathered copies: touched) and
             # in memory of its own, as the steps write into it (an array from numpy may share numpy's)
             entry = self.state[key]
-            flat = dr.detach(entry[0]).array
-            own = type(entry[0])(flat * dr.opaque(type(flat), 1.0), entry[0].shape)  # a copy Dr.Jit cannot elide
-            dr.eval(own)
-            self.state[key] = (own, *entry[1:])
+            self.state[key] = (type(entry[0])(owned(dr.detach(entry[0]).array), entry[0].shape), *entry[1:])
 
     def step(self, **kwargs) -> None:
         """Adam's step on the dense parameters, then the sparse update of the touched entries; one eval."""
@@ -156,8 +153,8 @@ def set_adam_moments(opt: Adam, key: str, moments: Moments) -> None:
         if np.asarray(array).size != dr.width(m):
             raise ValueError(f"optimizer state opt.{key}.{name} has the wrong size")
     flat = type(m)  # from numpy arrays, not Python numbers: a literal step count would be baked into kernels
-    opt.state[key] = (value, promoted, lr, (type(t)(np.array([moments.t], np.uint32)), flat(moments.m),
-                                            flat(moments.v), v_max))
+    opt.state[key] = (value, promoted, lr, (type(t)(np.array([moments.t], np.uint32)), owned(flat(moments.m)),
+                                            owned(flat(moments.v)), v_max))
 
 
 def moment_arrays(opt: Adam) -> dict[str, np.ndarray]:

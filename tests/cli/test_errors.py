@@ -123,8 +123,9 @@ def test_interrupted_exits_with_the_shells_status(signum, status, monkeypatch, c
 
 @pytest.mark.slow
 def test_ctrl_c_during_synth_is_one_line_and_130(tmp_path):
-    cmd = [sys.executable, "-m", "radiance.cli", "synth", "table", str(tmp_path / "ds"), "--views", "64",
-           "--res", "64"]
+    # enough views that the signal lands while rendering (64 views at 64 px could finish before it arrived)
+    cmd = [sys.executable, "-m", "radiance.cli", "synth", "table", str(tmp_path / "ds"), "--views", "400",
+           "--res", "128"]
     proc = subprocess.Popen(cmd, stderr=subprocess.PIPE, text=True)
     seen = ""
     while "synth table" not in seen and proc.poll() is None:  # tqdm's first line: rendering has begun

@@ -60,6 +60,27 @@ def test_color_gradient_reaches_features():
     assert np.abs(np.asarray(feats.grad)).sum() > 0
 
 
+def test_render_of_uniform_features_is_their_colour_times_opacity():
+    # Deferred shading: each ray's decoder input is its weight-averaged feature vector; where every sample
+    # has the same features that is those features, so a ray renders color() scaled by its opacity, over
+    # the background, whatever its density (half-covered rays included).
+    field, params = small_field()
+    params["features"] = mi.TensorXf(np.tile(np.float32([0.8, -0.5, 0.3, 1.2]), (8, 8, 8, 1)))
+    field.load(params)
+    rng = np.random.default_rng(4)
+    n = 64
+    origins = mi.Array3f(*np.tile([[-3.0], [0.0], [0.0]], (1, n)).astype(np.float32))
+    dirs = dr.normalize(mi.Array3f(1.0, *rng.uniform(-0.3, 0.3, (2, n)).astype(np.float32)))
+    background = mi.Array3f(0.1, 0.2, 0.9)
+    with dr.suspend_grad():
+        out = field.render(origins, dirs, dr.full(mi.Float, 0.5, n), background)
+        colour = np.asarray(field.color(mi.Point3f(0.0, 0.0, 0.0) + mi.Point3f(dr.zeros(mi.Float, n)), dirs))
+    opacity = np.asarray(out.opacity)
+    assert opacity.min() < 0.9 and opacity.max() > 0.1  # a spread of covers
+    expected = opacity * colour + (1 - opacity) * np.array([[0.1], [0.2], [0.9]])
+    assert np.asarray(out.rgb) == pytest.approx(expected, abs=2e-3)
+
+
 def test_composite_weight_gradient_matches_finite_differences():
     ray = mi.UInt32([0, 0, 0, 1, 1])
     tau_np = np.array([0.3, 0.7, 0.2, 1.1, 0.4], dtype=np.float64)

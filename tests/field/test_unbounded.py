@@ -43,7 +43,7 @@ def test_unbounded_march_is_front_to_back_and_puts_background_behind_the_box():
 
 
 def test_contraction_keeps_the_box_and_squeezes_infinity_into_the_shell():
-    field = VoxelField(FieldConfig(grid_res=8, grid_res_start=8, features=2, hidden=8, outer_res=8), [0, 0, 0], [2, 4, 2])
+    field = VoxelField(FieldConfig(grid_res=8, grid_res_start=8, features=3, hidden=8, outer_res=8), [0, 0, 0], [2, 4, 2])
     pts = np.array([[1, 2, 1], [2, 4, 2], [0, 0, 0], [1, 2 + 2 * 3.0, 1], [1e6, 2, 1], [-1e6, -1e6, 1]], dtype=np.float32)
     u = np.asarray(field.outer_unit(mi.Point3f(pts.T))).T
     np.testing.assert_allclose(u[0], [0.5, 0.5, 0.5], atol=1e-6)  # the box centre
@@ -60,7 +60,7 @@ def test_last_background_sample_stays_finite_for_any_jitter():
     jitter = mi.Float(np.float32(1 - 2 ** -24) * np.ones(n, np.float32))  # (k + j) du rounds to 1 / t_near
     s = march_unbounded(mi.Array3f(o.T), mi.Array3f(d.T), [-1, -1, -1], [1, 1, 1], 0.1, 40, 64, 2.5, jitter,
                         everywhere, everywhere)
-    field = VoxelField(FieldConfig(grid_res=8, grid_res_start=8, features=2, hidden=8, outer_res=8), [-1] * 3, [1] * 3)
+    field = VoxelField(FieldConfig(grid_res=8, grid_res_start=8, features=3, hidden=8, outer_res=8), [-1] * 3, [1] * 3)
     p = mi.Point3f(o[0]) + mi.Point3f(d[0]) * s.t
     assert np.all(np.isfinite(np.asarray(s.t))) and np.all(np.isfinite(np.asarray(field.outer_unit(p))))
 
@@ -70,7 +70,7 @@ def test_distortion_with_a_background_grid_uses_normalised_disparity():
     # in s = 1 - t_near / t the two are 0.33 apart (t / diag would put them ~290 box diagonals apart)
     from radiance.field.volume import Samples
 
-    cfg = FieldConfig(grid_res=8, grid_res_start=8, features=2, hidden=8, outer_res=8, outer_samples=32)
+    cfg = FieldConfig(grid_res=8, grid_res_start=8, features=3, hidden=8, outer_res=8, outer_samples=32)
     field = VoxelField(cfg, [0, 0, 0], [2, 2, 2], outer_near=1.0)
     s = Samples(ray=mi.UInt32([0, 0]), t=mi.Float([3.0, 1000.0]), outer=mi.Bool([False, True]))
     got = float(field._distortion(s, mi.Float([0.5, 0.5]), 0.1, float(np.sqrt(12)), 1)[0])
@@ -85,7 +85,7 @@ def test_distortion_with_a_background_grid_uses_normalised_disparity():
 def test_entropy_is_that_of_the_box_alone_and_pushes_a_haze_towards_clear():
     # a faint uniform haze in the box (its background grid holds the same density): the entropy term sees
     # the box's opacity only, as the box renders it with its background switched off
-    cfg = FieldConfig(grid_res=8, grid_res_start=8, features=2, hidden=8, outer_res=8, alpha_init=0.02)
+    cfg = FieldConfig(grid_res=8, grid_res_start=8, features=3, hidden=8, outer_res=8, alpha_init=0.02)
     field = VoxelField(cfg, [-1] * 3, [1] * 3, outer_near=0.5)
     params = {k: mi.TensorXf(np.asarray(v)) if isinstance(v, mi.TensorXf) else v
               for k, v in field.initial_params().items()}  # copies: not the textures' own tensors

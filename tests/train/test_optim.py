@@ -75,6 +75,19 @@ def test_moments_round_trip_through_checkpoint_arrays():
         load_moments(copy, {**arrays, "opt.x.m": np.zeros(5, np.float32)})
 
 
+def test_loaded_moments_are_copies_of_the_checkpoint_arrays():
+    # Loaded moments live in Dr.Jit's own memory (fast packet lookups): changing the arrays they came from
+    # afterwards changes nothing, and the steps never write into a checkpoint's arrays.
+    m0, v0 = np.array([0.2, 0.1, -0.3], np.float32), np.array([0.04, 0.5, 0.09], np.float32)
+    opt = Adam(lr=0.1)
+    opt["x"] = mi.Float(1.0, 2.0, 3.0)
+    set_adam_moments(opt, "x", Moments(4, m0, v0))
+    m0[:] = 7.0
+    adam_step(opt)
+    np.testing.assert_allclose(adam_moments(opt, "x").m, 0.9 * np.array([0.2, 0.1, -0.3]) + 0.1 * GRAD, rtol=1e-6)
+    assert m0.tolist() == [7.0, 7.0, 7.0]
+
+
 def tiny_grid(outer_res: int = 0):
     cfg = RunConfig.tiny()
     geometry = {"box_min": np.full(3, -1.0), "box_max": np.ones(3), "outer_res": np.array(outer_res),
