@@ -316,6 +316,9 @@ def synthesize(scene: str, out, views: int = 100, test_views: int = 25, res: int
     import mitsuba as mi
     from tqdm import tqdm
 
+    from radiance.errors import Interrupted
+    from radiance.train.signals import stop_requests
+
     spec = check_args(scene, views, test_views, res, spp, rig)
     spp = spec.spp if spp is None else spp
     out = Path(out)
@@ -327,10 +330,15 @@ def synthesize(scene: str, out, views: int = 100, test_views: int = 25, res: int
         mi_scene = load_scene(spec, next(iter(cams.values()))[0], spp)
         params = mi.traverse(mi_scene)
         bounds = {}
-        for name, (cam, view_sd) in tqdm(cams.items(), desc=f"synth {scene}", unit="view"):
-            depth = depth_map(mi_scene, cam)
-            write_view(tmp, name, render_view(mi_scene, params, cam, view_sd), depth)
-            bounds[name] = near_far(depth, cam, spec.bbox)
+        # SIGINT / SIGTERM noted and acted on between views: a KeyboardInterrupt raised inside Mitsuba's
+        # render was seen lost (the render went on for minutes after Ctrl-C)
+        with stop_requests() as request:
+            for name, (cam, view_sd) in tqdm(cams.items(), desc=f"synth {scene}", unit="view"):
+                depth = depth_map(mi_scene, cam)
+                write_view(tmp, name, render_view(mi_scene, params, cam, view_sd), depth)
+                bounds[name] = near_far(depth, cam, spec.bbox)
+                if request.signum:
+                    raise Interrupted(request.signum)
         settings = {"rig": rig, "seed": seed, "width": res, "height": res, "spp": spp}
         write_metadata(tmp, spec, {n: c for n, (c, _) in cams.items()}, bounds, settings)
         move_into_place(tmp, out)

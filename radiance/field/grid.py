@@ -19,11 +19,12 @@ touches (field.cells.TouchedCells), so gradients and updates never pass over the
 Background (cfg.outer_res > 0): space outside the box is contracted into a shell around it, as in
 mip-NeRF 360 and DVGO v2 (x = (p - centre) / half-extent; where m = max|x_i| > 1, x -> (2 - 1/m) x / m, so
 everything out to infinity lands in the shell between [-1, 1]^3 and [-2, 2]^3), and a coarse outer density + feature grid over
-[-2, 2]^3 explains it, decoded by the same MLP. Rays sample it evenly in disparity, so a floor, walls
-or a far room are modelled there instead of as floaters inside the box (the fit's entropy term on each
-ray's box-only opacity clears the faint haze the box would otherwise keep). An outer sample's raw density is
-its optical depth directly (softplus(raw + outer_shift)): samples are about evenly spaced in contracted
-space, so one value per sample plays the role of density x step.
+[-2, 2]^3 explains it, decoded by the same MLP. Rays sample it evenly in disparity (behind the box, from
+its exit), so a floor, walls or a far room are modelled there instead of as floaters inside the box (the
+fit's entropy term on each ray's box-only opacity clears the faint haze the box would otherwise keep). The
+outer grid holds density per outer cell: a sample's optical depth is softplus(raw + outer_shift) x the
+length of its interval in contracted space, in outer cells (_outer_span), so a wall is as opaque to a ray
+that samples it sparsely as to one that samples it densely.
 
 Forward-facing captures (``ndc``, a frame.NdcSpace): the box is a box of normalized device coordinates
 reaching from the near plane to infinity, so samples uniform in it are linear in disparity (as NeRF's
@@ -42,6 +43,7 @@ import numpy as np
 from scipy.ndimage import maximum_filter
 
 from radiance.config import FieldConfig
+from radiance.errors import InputError
 from radiance.field.cells import Corners, TouchedCells, blend, corners, owned
 from radiance.field.encoding import positional_encoding
 from radiance.field.mlp import MLP
@@ -49,6 +51,7 @@ from radiance.field.volume import (RayOutput, binary_entropy, composite_weights,
                              ndc_rays, ray_sum, sigmoid, softplus, world_t)
 
 MLP_KEY = "mlp.weights"
+OUTER_SAMPLING = 2  # the background grid's sampling (state "outer_sampling"): 2, from the box's exit, per cell
 MIN_SHADED_OPACITY = 1e-3  # a ray's mean feature vector divides by its opacity, at least this
 GRID_KEYS = ("density", "features", "outer_density", "outer_features")  # updated sparsely while training
 
@@ -105,10 +108,14 @@ class VoxelField:
         shape = self.shape
         self.occupancy = np.ones(shape, dtype=bool)
         self._occ_array = mi.Bool(self.occupancy.ravel())
-        # background: outer grid over the contracted shell, sampled from outer_near (world units) outwards
+        # background: outer grid over the contracted shell, sampled from the box's exit or, for a ray that
+        # misses the box, from outer_near (world units) outwards
         self.outer = cfg.outer_res > 0
         self.outer_near = outer_near if outer_near > 0 else 0.05 * extent
-        self.outer_shift = math.log(math.expm1(-math.log(1 - cfg.alpha_init)))
+        # an untrained outer sample of the typical length (the shell's thickness, 1, over outer_samples) has
+        # opacity alpha_init
+        self.outer_sample_cells = max(cfg.outer_res, 2) / (4.0 * cfg.outer_samples)
+        self.outer_shift = math.log(math.expm1(-math.log(1 - cfg.alpha_init) / self.outer_sample_cells))
         outer_shape = (cfg.outer_res,) * 3 if self.outer else (2, 2, 2)
         self.outer_occupancy = np.ones(outer_shape, dtype=bool)
         self._outer_occ_array = mi.Bool(self.outer_occupancy.ravel())
@@ -200,7 +207,8 @@ class VoxelField:
         return softplus(raw + self.shift) * self.density_scale
 
     def outer_tau(self, p: mi.Point3f) -> mi.Float:
-        """Optical depth of outer samples at world points p (outside the box)."""
+        """The outer grid's density at world points p (outside the box): optical depth per outer cell of
+        contracted length (_outer_span)."""
         raw = self._lookup("outer_density", corners(self.outer_unit(p), self.outer_occupancy.shape))[0]
         return softplus(raw + self.outer_shift)
 
@@ -244,7 +252,7 @@ class VoxelField:
         self._occ_array = mi.Bool(self.occupancy.ravel())
         if self.outer:
             x = np.asarray(params["outer_density"])[..., 0] + self.outer_shift
-            alpha = 1.0 - np.exp(-(np.maximum(x, 0) + np.log1p(np.exp(-np.abs(x)))))
+            alpha = 1.0 - np.exp(-(np.maximum(x, 0) + np.log1p(np.exp(-np.abs(x)))) * self.outer_sample_cells)
             self.outer_occupancy = maximum_filter(alpha, size=3, mode="nearest") >= threshold
             if not self.outer_occupancy.any():
                 self.outer_occupancy[:] = True
@@ -278,7 +286,7 @@ class VoxelField:
                              n_density=0, n_color=0)
         d = dr.gather(mi.Array3f, dirs, s.ray)
         p = dr.gather(mi.Array3f, origins, s.ray) + s.t * d
-        tau = by_region(s.outer, p, lambda q: [self.sigma(q) * step], lambda q: [self.outer_tau(q)])[0]
+        tau = self._optical_depth(s, p, dr.gather(mi.Array3f, origins, s.ray), d, step)
         dr.eval(tau)  # once: each kernel that reads it would otherwise repeat the lookups
         w = composite_weights(s.ray, tau, n_rays)
         dr.eval(w)
@@ -313,14 +321,29 @@ class VoxelField:
         return RayOutput(rgb=rgb, opacity=opacity, depth=depth, n_density=n_density, n_color=n_color,
                          distortion=spread, entropy=entropy)
 
+    def _optical_depth(self, s, p: mi.Point3f, o: mi.Array3f, d: mi.Array3f, step: float) -> mi.Float:
+        """Optical depth of each sample (at points p, on rays o + t d): density x step in the box, the outer
+        density x the interval's contracted length (_outer_span) beyond it."""
+        tau = by_region(s.outer, p, lambda q: [self.sigma(q) * step], lambda q: [self.outer_tau(q)])[0]
+        return dr.select(s.outer, tau * self._outer_span(o, d, s), tau) if self.outer else tau
+
+    def _outer_span(self, o: mi.Array3f, d: mi.Array3f, s) -> mi.Float:
+        """The contracted length, in outer cells, of each outer sample's interval (half a disparity step
+        either side of it); o, d: each sample's ray."""
+        disparity = dr.rcp(s.t)
+        t_a = dr.rcp(disparity + 0.5 * s.spacing)
+        t_b = dr.rcp(dr.maximum(disparity - 0.5 * s.spacing, 0.01 * s.spacing))
+        ends = self.outer_unit(o + t_b * d) - self.outer_unit(o + t_a * d)
+        return self.cfg.outer_res * dr.norm(ends)
+
     def _distortion(self, s, w: mi.Float, step: float, diag: float, n_rays: int) -> mi.Float:
         """Distortion loss on a normalised distance: t / diag in the box alone; with the background grid
-        mip-NeRF 360's s = 1 - outer_near / t (0 at outer_near, 1 at infinity), where each background sample
-        spans 1 / outer_samples (they are evenly spaced in disparity) and a box sample step * ds/dt."""
+        mip-NeRF 360's s = 1 - outer_near / t (0 at outer_near, 1 at infinity), where a background sample
+        spans outer_near x its disparity step and a box sample step * ds/dt."""
         if not self.outer:
             return distortion(s.ray, s.t / diag, w, step / diag, n_rays)
         t = dr.maximum(s.t, 1e-3 * self.outer_near)
-        interval = dr.select(s.outer, 1.0 / self.cfg.outer_samples, step * self.outer_near / dr.square(t))
+        interval = dr.select(s.outer, self.outer_near * s.spacing, step * self.outer_near / dr.square(t))
         return distortion(s.ray, 1.0 - self.outer_near / t, w, interval, n_rays)
 
     def tv_loss(self, params) -> mi.Float:
@@ -355,7 +378,8 @@ class VoxelField:
         if not self.outer:
             return {}
         return {"outer_density": np.asarray(params["outer_density"]),
-                "outer_features": np.asarray(params["outer_features"]), "outer_occupancy": self.outer_occupancy}
+                "outer_features": np.asarray(params["outer_features"]), "outer_occupancy": self.outer_occupancy,
+                "outer_sampling": np.array(OUTER_SAMPLING)}
 
     def params_from_state(self, state: dict) -> dict:
         """Parameters (for the optimizer) from ``state``'s arrays; also restores res and occupancy."""
@@ -373,6 +397,10 @@ class VoxelField:
         if self.outer:
             if "outer_density" not in state:
                 raise ValueError("the checkpoint has no background grid, the config asks for one")
+            if int(state.get("outer_sampling", 1)) != OUTER_SAMPLING:
+                raise InputError("its background grid was fitted by an earlier radiance, which sampled it from "
+                                 "the near plane with one optical depth per sample; it would render wrongly: "
+                                 "fit the run again")
             self.outer_occupancy = np.asarray(state["outer_occupancy"], dtype=bool)
             self._outer_occ_array = mi.Bool(self.outer_occupancy.ravel())
             params.update(outer_density=owned_tensor(state["outer_density"]),

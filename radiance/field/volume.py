@@ -42,11 +42,13 @@ class RayOutput:
 @dataclass
 class Samples:
     """Flat front-to-back samples of a batch: ray index (UInt32), distance t (Float, world units);
-    outer (Bool) marks samples outside the box, in the background region (unbounded marching only)."""
+    unbounded marching only: outer (Bool) marks samples outside the box, in the background region, and
+    spacing (Float) is their step in disparity (1 / world units; 0 for box samples)."""
 
     ray: mi.UInt32
     t: mi.Float
     outer: mi.Bool | None = None
+    spacing: mi.Float | None = None
 
 
 def ray_box(origins: mi.Array3f, dirs: mi.Array3f, box_min, box_max) -> tuple[mi.Float, mi.Float]:
@@ -108,51 +110,44 @@ def _lanes(count: mi.UInt32) -> tuple[mi.UInt32, mi.UInt32]:
 
 def march_unbounded(origins, dirs, box_min, box_max, step: float, max_inner: int, n_outer: int,
                     t_near: float, jitter: mi.Float, occupied, occupied_outer) -> Samples:
-    """Samples inside the box every ``step`` (as ``march``) and up to ``n_outer`` outside it, evenly spaced
-    in disparity (1/t) from ``t_near`` to infinity, merged front to back per ray: a ray that crosses the box
-    gets background samples only behind it, a ray that misses it gets them all along.
+    """Samples inside the box every ``step`` (as ``march``), then ``n_outer`` outside it, evenly spaced in
+    disparity (1/t) from where they start to infinity: a ray through the box gets them behind it, from its
+    exit (free space lies in front of it, and every photo would paint floaters just before its camera), a
+    ray that misses the box from ``t_near``. Starting at the exit spends them where a room behind the object
+    is (from t_near, a ray through the box kept a few of them there). Samples.spacing holds each outer
+    sample's disparity step (its ray's); outer samples are kept where ``occupied_outer(p)``.
 
-    Each ray has n_outer + max_inner slots: the outer samples before the box entry, then the box's, then
-    the outer samples after its exit (outer samples that fall inside the box are skipped), so the kept
-    samples are in order without sorting. Outer samples are kept where ``occupied_outer(p)``.
+    Each ray has max_inner + n_outer slots, the box's first, so the kept samples are in order.
     """
     n_rays = dr.width(origins)
     t_in, t_out = ray_box(origins, dirs, box_min, box_max)
     hit = t_in < t_out
-    du = (1.0 / t_near) / n_outer
-    # outer index k sits at disparity (1/t_near) - (k + jitter) du: before the box for k < first_in,
-    # after it for k >= first_out
-    first_in = dr.select(hit, dr.clip(dr.ceil((1.0 / t_near - dr.rcp(t_in)) / du - jitter), 0, n_outer), n_outer)
-    first_out = dr.select(hit, dr.clip(dr.floor((1.0 / t_near - dr.rcp(t_out)) / du - jitter) + 1, 0, n_outer),
-                          n_outer)
-    first_in, first_out = mi.UInt32(first_in), mi.UInt32(dr.maximum(first_out, first_in))
-    dr.eval(t_in, t_out, first_in, first_out, hit)
-    slots = n_outer + max_inner
+    start = dr.select(hit, dr.rcp(dr.maximum(t_out, 1e-6)), 1.0 / t_near)  # disparity of the first outer sample
+    spacing = start / n_outer
+    dr.eval(t_in, t_out, hit, start, spacing)
+    slots = max_inner + n_outer
 
     def place(idx):
         ray = idx // slots
         s = idx - ray * slots
-        a, b = dr.gather(mi.UInt32, first_in, ray), dr.gather(mi.UInt32, first_out, ray)
         j = dr.gather(mi.Float, jitter, ray)
-        inner = (s >= a) & (s < a + max_inner)
-        k = dr.select(s < a, s, s - max_inner - a + b)
-        t_inner = dr.gather(mi.Float, t_in, ray) + (mi.Float(s - a) + j) * step
+        inner = s < max_inner
+        du = dr.gather(mi.Float, spacing, ray)
+        t_inner = dr.gather(mi.Float, t_in, ray) + (mi.Float(s) + j) * step
         # the last slot's disparity can round to 0 (t = inf, then NaN): keep it at 1% of a slot or more
-        t_outer = dr.rcp(dr.maximum(1.0 / t_near - (mi.Float(k) + j) * du, 0.01 * du))
-        # a ray through the box meets free space before it: background samples only behind the box
-        # (samples in front of it let every photo paint floaters just before its camera)
-        front = (s < a) & ~dr.gather(mi.Bool, hit, ray)
-        valid = dr.select(inner, t_inner < dr.gather(mi.Float, t_out, ray), front | ((s >= a) & (k < n_outer)))
-        return ray, dr.select(inner, t_inner, t_outer), ~inner, valid
+        disparity = dr.gather(mi.Float, start, ray) - (mi.Float(s - max_inner) + j) * du
+        t_outer = dr.rcp(dr.maximum(disparity, 0.01 * du))
+        valid = ~inner | (dr.gather(mi.Bool, hit, ray) & (t_inner < dr.gather(mi.Float, t_out, ray)))
+        return ray, dr.select(inner, t_inner, t_outer), ~inner, valid, dr.select(inner, 0.0, du)
 
-    ray, t, outer, valid = place(dr.arange(mi.UInt32, n_rays * slots))
+    ray, t, outer, valid, _ = place(dr.arange(mi.UInt32, n_rays * slots))
     p = dr.gather(mi.Array3f, origins, ray) + t * dr.gather(mi.Array3f, dirs, ray)
     keep = valid & dr.select(outer, occupied_outer(p), occupied(p))
     sel = dr.compress(keep)
     if dr.width(sel) == 0:
-        return Samples(ray=mi.UInt32(), t=mi.Float(), outer=mi.Bool())
-    ray, t, outer, _ = place(sel)
-    return Samples(ray=ray, t=t, outer=outer)
+        return Samples(ray=mi.UInt32(), t=mi.Float(), outer=mi.Bool(), spacing=mi.Float())
+    ray, t, outer, _, du = place(sel)
+    return Samples(ray=ray, t=t, outer=outer, spacing=du)
 
 
 @dataclass

@@ -104,6 +104,8 @@ def restore(model: Model, state: dict, background, path: Path) -> Adam:
             if key in state:
                 opt[key] = mi.Float(state[key])
         load_moments(opt, state)
+    except InputError as exc:  # the field's own one-line reason
+        raise InputError(f"checkpoint {path}: {exc}") from None
     except (KeyError, ValueError) as exc:
         raise InputError(f"checkpoint {path} does not match this run's config ({exc}); delete it to resume "
                          "from an earlier epoch") from None

@@ -3,6 +3,7 @@
 import drjit as dr
 import mitsuba as mi
 import numpy as np
+import pytest
 
 from radiance.config import FieldConfig
 from radiance.field.cells import corners
@@ -14,7 +15,7 @@ def everywhere(p):
     return dr.full(mi.Bool, True, dr.width(p))
 
 
-def test_unbounded_march_is_front_to_back_and_puts_background_behind_the_box():
+def test_unbounded_march_is_front_to_back_and_puts_background_behind_the_box_from_its_exit():
     rng = np.random.default_rng(0)
     n, n_outer, t_near = 300, 16, 0.2
     o = rng.normal(size=(n, 3)) * 3
@@ -23,23 +24,27 @@ def test_unbounded_march_is_front_to_back_and_puts_background_behind_the_box():
     s = march_unbounded(mi.Array3f(o.T.astype(np.float32)), mi.Array3f(d.T.astype(np.float32)), [-1, -1, -1],
                         [1, 1, 1], 0.1, 40, n_outer, t_near, mi.Float(rng.random(n).astype(np.float32)),
                         everywhere, everywhere)
-    ray, t, outer = np.asarray(s.ray), np.asarray(s.t), np.asarray(s.outer)
+    ray, t, outer, spacing = np.asarray(s.ray), np.asarray(s.t), np.asarray(s.outer), np.asarray(s.spacing)
     assert np.all(np.diff(ray) >= 0)
     crossing = 0
     for r in range(n):
-        tt, oo = t[ray == r], outer[ray == r]
-        assert np.all(np.diff(tt) > 0) and np.all(tt[oo] >= t_near * 0.999)  # sorted; background from t_near
+        tt, oo, du = t[ray == r], outer[ray == r], spacing[ray == r]
+        assert np.all(np.diff(tt) > 0)  # sorted
         p = o[r] + tt[:, None] * d[r]
         assert np.all(np.abs(p[~oo]) <= 1 + 1e-4)  # box samples lie in the box ...
         assert not np.any(np.all(np.abs(p[oo]) < 1 - 1e-3, axis=1))  # ... outer ones outside it
+        assert len(oo[oo]) == n_outer and np.all(du[~oo] == 0)  # every outer sample kept, one step per ray
         disparity = 1.0 / tt[oo]
-        assert np.all(disparity > 0) and np.all(disparity < 1.0 / t_near + 1e-4)
-        if oo.all():
-            assert len(oo) == n_outer  # a ray that misses the box keeps every outer sample
-        if (~oo).any():  # through the box: free space in front of it, background only behind it
-            assert tt[oo].min(initial=np.inf) > tt[~oo].max()
-            crossing += oo.any()
-    assert crossing > 10  # rays through the box continue into the background behind it
+        assert np.allclose(np.diff(disparity)[:-1], -du[oo][0], rtol=1e-3)  # evenly spaced in disparity ...
+        with np.errstate(divide="ignore"):
+            ends = (np.array([[-1.0], [1.0]]) - o[r]) / d[r]
+        t_in, t_out = max(np.minimum(*ends).max(), 0.0), np.maximum(*ends).min()
+        if t_in >= t_out:  # ... from t_near when the ray misses the box
+            assert tt.min() >= t_near * 0.999 and disparity.max() > 1.0 / t_near - du[0]
+        else:  # through the box: free space in front of it, background only behind it, from its exit
+            assert tt[oo].min() > t_out * 0.999 and disparity.max() > 1.0 / t_out - du[oo][0]
+            crossing += (~oo).any()
+    assert crossing > 10
 
 
 def test_contraction_keeps_the_box_and_squeezes_infinity_into_the_shell():
@@ -72,7 +77,8 @@ def test_distortion_with_a_background_grid_uses_normalised_disparity():
 
     cfg = FieldConfig(grid_res=8, grid_res_start=8, features=3, hidden=8, outer_res=8, outer_samples=32)
     field = VoxelField(cfg, [0, 0, 0], [2, 2, 2], outer_near=1.0)
-    s = Samples(ray=mi.UInt32([0, 0]), t=mi.Float([3.0, 1000.0]), outer=mi.Bool([False, True]))
+    s = Samples(ray=mi.UInt32([0, 0]), t=mi.Float([3.0, 1000.0]), outer=mi.Bool([False, True]),
+                spacing=mi.Float([0.0, 1 / 32]))  # disparity step 1 / 32 per unit: 1 / 32 of s
     got = float(field._distortion(s, mi.Float([0.5, 0.5]), 0.1, float(np.sqrt(12)), 1)[0])
     s_box, s_far = 1 - 1 / 3.0, 1 - 1 / 1000.0
     expected = 2 * 0.25 * (s_far - s_box) + 0.25 * (0.1 / 9.0 + 1 / 32) / 3
@@ -80,6 +86,30 @@ def test_distortion_with_a_background_grid_uses_normalised_disparity():
     field.outer = False  # the box alone keeps t / diag
     box_only = float(field._distortion(s, mi.Float([0.5, 0.5]), 0.1, float(np.sqrt(12)), 1)[0])
     assert box_only > 100
+
+
+def test_a_background_is_as_opaque_to_sparse_samples_as_to_dense_ones():
+    # a uniform outer density, seen by the same rays with 16 and 128 outer samples per ray, and by rays
+    # through the box (background samples from its exit) and beside it (from outer_near)
+    rng = np.random.default_rng(3)
+    o = np.tile([[0.0, 0.0, 4.0]], (200, 1))
+    d = np.tile([[0.0, 0.0, -1.0]], (200, 1)) + rng.normal(scale=0.4, size=(200, 3)) * [1, 1, 0]
+    d /= np.linalg.norm(d, axis=1, keepdims=True)
+    rays = mi.Array3f(o.T.astype(np.float32)), mi.Array3f(d.T.astype(np.float32))
+    opacity = []
+    for n_outer in (16, 128):
+        cfg = FieldConfig(grid_res=8, grid_res_start=8, features=3, hidden=8, outer_res=8, outer_samples=n_outer)
+        field = VoxelField(cfg, [-1] * 3, [1] * 3, outer_near=0.5)
+        params = field.initial_params()
+        params["density"] = dr.full(mi.TensorXf, -30.0, params["density"].shape)  # an empty box
+        raw = np.log(np.expm1(0.05)) - field.outer_shift  # optical depth 0.05 per outer cell
+        params["outer_density"] = dr.full(mi.TensorXf, raw, params["outer_density"].shape)
+        field.load(params)
+        with dr.suspend_grad():
+            opacity.append(np.asarray(field.render(*rays, dr.full(mi.Float, 0.5, 200), mi.Array3f(0.0)).opacity))
+    sparse, dense = opacity
+    assert 0.2 < sparse.mean() < 0.9  # a haze, neither clear nor opaque
+    assert np.abs(sparse - dense).max() < 0.05  # the same background, whatever the sampling
 
 
 def test_entropy_is_that_of_the_box_alone_and_pushes_a_haze_towards_clear():
@@ -145,3 +175,15 @@ def test_each_grid_is_looked_up_at_its_own_points_only_with_the_same_values_and_
         assert np.allclose(a, b, atol=1e-6)
     for k in merged_grads:
         assert np.abs(merged_grads[k]).sum() > 0 and np.allclose(merged_grads[k], both_grads[k], atol=1e-6)
+
+
+def test_a_background_grid_sampled_the_earlier_way_is_refused_with_the_fix():
+    from radiance.errors import InputError
+
+    cfg = FieldConfig(grid_res=8, grid_res_start=8, features=3, hidden=8, outer_res=4)
+    field = VoxelField(cfg, [-1] * 3, [1] * 3, outer_near=0.5)
+    state = field.state(field.initial_params())
+    field.params_from_state(state)  # today's checkpoints load
+    del state["outer_sampling"]  # as written before the background grid was sampled from the box's exit
+    with pytest.raises(InputError, match="fit the run again"):
+        field.params_from_state(state)
