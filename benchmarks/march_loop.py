@@ -126,6 +126,10 @@ class LoopMarch:
         t_in, t_out = ray_box(o, d, self.field.box_min, self.field.box_max)
         return t_in, mi.UInt32(dr.clip(dr.ceil((t_out - t_in) / self.step_len - jitter), 0, self.max_samples))
 
+    def point(self, o, d, t_in, k, jitter):
+        """Sample k of each ray (world points), as volume.march places it."""
+        return o + (t_in + (mi.Float(k) + jitter) * self.step_len) * d
+
     def alpha(self, c):
         """(opacity of the step, raw + shift) at corners c."""
         x = self.gather_density(c) + self.field.shift
@@ -242,7 +246,7 @@ def _sums(m, o, d, jitter):
     samples = mi.UInt32(0)
     active = k < count
     while active:
-        p = o + (t_in + (mi.Float(k) + jitter) * m.step_len) * d
+        p = m.point(o, d, t_in, k, jitter)
         if m.occupied(p):
             c = m.corners(p)
             alpha, _ = m.alpha(c)
@@ -266,7 +270,7 @@ def _colour(m, o, d, jitter, s):
     slope = mi.Array3f(0.0)
     active = k < count
     while active:
-        p = o + (t_in + (mi.Float(k) + jitter) * m.step_len) * d
+        p = m.point(o, d, t_in, k, jitter)
         if m.occupied(p):
             c = m.corners(p)
             alpha, _ = m.alpha(c)
@@ -291,7 +295,7 @@ def _adjoint(m, o, d, jitter, s, g_rgb, g_feats, g_opacity, g_total, grad_densit
     before = mi.Float(0.0)
     active = k < count
     while active:
-        p = o + (t_in + (mi.Float(k) + jitter) * m.step_len) * d
+        p = m.point(o, d, t_in, k, jitter)
         if m.occupied(p):
             c = m.corners(p)
             alpha, x = m.alpha(c)
