@@ -66,7 +66,7 @@ def beyond_the_box(run: Path) -> dict[str, np.ndarray]:
 
     from radiance import backend
     backend.use_variant("cpu")
-    from radiance.train.checkpoint import latest_epoch
+    from radiance.train.checkpoint_files import latest_epoch
     from radiance.train.run import load_run, restore_run
     from radiance.render.image import camera_rays, render_image
 

@@ -1,16 +1,19 @@
 """radiance's grid, Mitsuba's own radiance-field reconstruction and the MLP NeRF on one dataset, in one run.
 
 Each system trains in its own process, one after another (never side by side), on a NeRF-synthetic
-folder (transforms_train.json / transforms_test.json, as `radiance synth` writes), with a training-time
-budget each; held-out PSNR is measured along the way (evaluation time not counted). Mitsuba's
-reconstruction is the mitsuba-tutorials notebook inverse_rendering/radiance_field_reconstruction.ipynb
-ported to such folders: pass the port's path with --mitsuba (it writes OUT/metrics.json with
-stage, pass, res, iters, elapsed_s, psnr). Prints each system's PSNR against training time, its rays and
-samples per second (Mitsuba's samples are its loop's steps: each ray's chord through its box over the
-step, from the training cameras), the time each needs to reach the others' final PSNR, and the ratios.
+folder (transforms_train.json / transforms_test.json, as `radiance synth` writes; rendered when missing:
+the table at 200x200, 100 training and 5 held-out views, few enough that the MLP NeRF's evaluation
+ends in about a minute), with a training-time budget for the grid and the NeRF; Mitsuba's reconstruction
+runs its whole schedule unless --mitsuba-minutes cuts it. Held-out PSNR is measured along the way
+(evaluation time not counted). Mitsuba's reconstruction is the mitsuba-tutorials notebook
+inverse_rendering/radiance_field_reconstruction.ipynb ported to such folders: pass the port's path with
+--mitsuba (it writes OUT/metrics.json with stage, pass, res, iters, elapsed_s, psnr). Prints each
+system's PSNR against training time, its rays and samples per second (Mitsuba's samples are its loop's
+steps: each ray's chord through its box over the step, from the training cameras), the time each needs
+to reach the others' final PSNR, and the ratios.
 
-    .venv/bin/python benchmarks/peers.py out/bench/table200 --mitsuba PATH/mitsuba_relufield.py \\
-        [--minutes 5] [--nerf-minutes 10] [--out out/bench/peers]
+    .venv/bin/python benchmarks/peers.py [out/bench/peers_table200] --mitsuba PATH/mitsuba_relufield.py \\
+        [--minutes 5] [--mitsuba-minutes 0] [--nerf-minutes 10] [--out out/bench/peers]
 """
 
 from __future__ import annotations
@@ -32,12 +35,16 @@ MITSUBA_BATCH = 256 * 256  # rays per iteration (its --batch default)
 
 def parse() -> argparse.Namespace:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("data", help="NeRF-synthetic dataset folder")
+    p.add_argument("data", nargs="?", default="out/bench/peers_table200",
+                   help="NeRF-synthetic dataset folder (rendered when missing: the table, 200x200, 100 + 5 views)")
     p.add_argument("--mitsuba", required=True, help="path of the Mitsuba tutorial's port (mitsuba_relufield.py)")
-    p.add_argument("--minutes", type=float, default=5.0, help="training budget of the grid and of Mitsuba's")
+    p.add_argument("--minutes", type=float, default=5.0, help="training budget of the grid")
+    p.add_argument("--mitsuba-minutes", type=float, default=0.0,
+                   help="training budget of Mitsuba's reconstruction (default 0: its whole schedule)")
     p.add_argument("--nerf-minutes", type=float, default=10.0, help="training budget of the MLP NeRF")
     p.add_argument("--out", default="out/bench/peers", help="folder of the three runs (replaced)")
-    p.add_argument("--eval-every", type=int, default=150, help="grid: steps between held-out evaluations")
+    p.add_argument("--eval-every", type=int, default=25,
+                   help="grid: steps between held-out evaluations (default 25: fine enough to time early crossings)")
     p.add_argument("--passes", type=int, default=3, help="Mitsuba: passes over the rays per resolution stage "
                                                          "(3: the schedule the issue measured, 4 stages x 3)")
     p.add_argument("--keep", action="store_true", help="keep the runs OUT already holds (each system's "
@@ -116,7 +123,8 @@ def main() -> int:
     args = parse()
     data, out = Path(args.data), Path(args.out)
     if not (data / "transforms_train.json").is_file():
-        sys.exit(f"{data}: no transforms_train.json; render one with `radiance synth table {data} --res 200`")
+        run([sys.executable, "-m", "radiance.cli", "synth", "table", str(data), "--views", "100", "--test-views", "5",
+             "--res", "200"], "dataset")
     if not args.keep:
         shutil.rmtree(out, ignore_errors=True)
     out.mkdir(parents=True, exist_ok=True)
@@ -125,7 +133,7 @@ def main() -> int:
     runs = {"grid": ([*fit, "--out", str(out / "grid"), "--budget", str(args.minutes), "--eval-every",
                       str(args.eval_every)], "radiance grid"),
             "mitsuba": ([py, args.mitsuba, str(data), str(out / "mitsuba"), "--downscale", "1", "--passes",
-                         str(args.passes), "--budget", str(args.minutes)], "Mitsuba's reconstruction"),
+                         str(args.passes), "--budget", str(args.mitsuba_minutes)], "Mitsuba's reconstruction"),
             "nerf": ([*fit, "--out", str(out / "nerf"), "--model", "nerf", "--budget", str(args.nerf_minutes)],
                      "MLP NeRF")}
     for name, (cmd, label) in runs.items():

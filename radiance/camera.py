@@ -91,6 +91,11 @@ class Camera:
         """(3,) camera centre in world units."""
         return self.world_from_cam[:3, 3].copy()
 
+    @property
+    def fov(self) -> tuple[float, float]:
+        """(horizontal, vertical) field of view in radians, across the whole image."""
+        return 2 * math.atan(self.width / (2 * self.fx)), 2 * math.atan(self.height / (2 * self.fy))
+
     def scaled(self, factor: int) -> Camera:
         """The same camera for its image cropped to multiples of ``factor`` and box-averaged by it.
 
@@ -189,8 +194,7 @@ def to_nerf_matrix(cam: Camera) -> np.ndarray:
 
 def intrinsics_json(cam: Camera) -> dict:
     """transforms.json intrinsics keys for ``cam`` (instant-ngp names, plus NeRF's camera_angle_x)."""
-    return {"camera_angle_x": 2 * math.atan(cam.width / (2 * cam.fx)),
-            "camera_angle_y": 2 * math.atan(cam.height / (2 * cam.fy)),
+    return {"camera_angle_x": cam.fov[0], "camera_angle_y": cam.fov[1],
             "fl_x": cam.fx, "fl_y": cam.fy, "cx": cam.cx, "cy": cam.cy, "w": cam.width, "h": cam.height}
 
 
@@ -253,7 +257,7 @@ def mitsuba_perspective(cam: Camera) -> dict:
     """
     if not math.isclose(cam.fx, cam.fy, rel_tol=1e-6):
         raise ValueError(f"Mitsuba's perspective sensor has square pixels; fx={cam.fx} != fy={cam.fy}")
-    return {"fov_x_deg": math.degrees(2 * math.atan(cam.width / (2 * cam.fx))),
+    return {"fov_x_deg": math.degrees(cam.fov[0]),
             # Mitsuba shifts the image window, not the principal point: opposite sign (checked by rays).
             "principal_point_offset_x": (cam.width / 2 - cam.cx) / cam.width,
             "principal_point_offset_y": (cam.height / 2 - cam.cy) / cam.height,

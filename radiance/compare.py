@@ -22,8 +22,9 @@ import numpy as np
 from radiance.config import RunConfig
 from radiance.errors import InputError, Interrupted, StageError
 from radiance.files import write_text
+from radiance.settings import MODELS
+from radiance.train.checkpoint_files import latest_epoch
 
-MODELS = ("grid", "nerf")
 log = logging.getLogger(__name__)
 
 
@@ -186,7 +187,6 @@ def side_by_side(path: Path, runs: dict[str, dict]) -> str:
     """Truth and each model's render of the first held-out view, left to right, as one PNG; its name."""
     from radiance.images import to_uint8, write_png
     from radiance.render.image import render_image
-    from radiance.train.checkpoint import latest_epoch
     from radiance.train.run import load_run, restore_run
 
     first = next(iter(runs.values()))
@@ -215,7 +215,6 @@ def compare(data, configs: dict[str, RunConfig], out, epochs: list[int], progres
     """
     out, data = Path(out), Path(data).resolve()
     from radiance.data import describe
-    from radiance.stages import latest_epoch
 
     describe(data)  # a missing or unreadable dataset fails here, before anything is written
 

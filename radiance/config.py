@@ -15,8 +15,8 @@ from pathlib import Path
 from radiance.errors import InputError
 from radiance.files import write_text
 from radiance.schedule import EPOCHS_RULE
-from radiance.settings import (direction, folder, internal, positive_float, positive_int, radius, setting, vector3,
-                               weight, whole_number)
+from radiance.settings import (MODELS, direction, folder, internal, positive_float, positive_int, radius, setting,
+                               vector3, weight, whole_number)
 
 
 AUTO_GRID_RES_MAX = 160  # 160^3 with 12 features and Adam's moments: 2.9 GiB peak on the 200-pixel table
@@ -170,7 +170,7 @@ class RunConfig:
 
     data: str = internal("")
     device: str = setting("cpu", "device to fit and render on", choices=("cpu", "cuda"), on_resume=True)
-    model: str = setting("grid", "voxel grid or the MLP NeRF baseline", choices=("grid", "nerf"), default_text="grid")
+    model: str = setting("grid", "voxel grid or the MLP NeRF baseline", choices=MODELS, default_text="grid")
     downscale: int = setting(1, "train on images reduced N times by area averaging", parse=positive_int)
     holdout_every: int | None = setting(None, "hold out every Nth image", parse=positive_int,
                                         default_text="the format's own split")

@@ -133,7 +133,7 @@ def view_radius(cameras, center) -> float:
     """r_view: median camera distance to ``center`` x sin(half the narrower field of view) (world units)."""
     centers = centers_and_axes(cameras)[0]
     dist = float(np.median(np.linalg.norm(centers - np.asarray(center), axis=1)))
-    half_fov = np.median([min(math.atan(c.width / (2 * c.fx)), math.atan(c.height / (2 * c.fy))) for c in cameras])
+    half_fov = np.median([0.5 * min(c.fov) for c in cameras])
     return dist * math.sin(half_fov)
 
 

@@ -30,7 +30,8 @@ from radiance.config import RunConfig
 from radiance.errors import InputError
 from radiance.files import folder_lock, write_text
 from radiance.schedule import budget_epochs, default_downscale, fit_epochs
-from radiance.stages import clear_run, fit_summary, latest_epoch, run_fit, run_render
+from radiance.stages import clear_run, fit_summary, run_fit, run_render
+from radiance.train.checkpoint_files import checkpoint_path, latest_epoch
 
 if TYPE_CHECKING:
     from radiance.poses import PosesOptions
@@ -198,7 +199,7 @@ def fit_config(o: RunOptions) -> RunConfig:
 def fit_stage(o: RunOptions, poses: Stage, cfg: RunConfig) -> Stage:
     # a budget may stop the fit before its last epoch: the newest checkpoint is then the output
     epochs = latest_epoch(o.run_dir) if cfg.fit.budget_minutes > 0 else cfg.fit.epochs
-    outs = (o.run_dir / "metrics.json", o.run_dir / "config.json", o.run_dir / "ckpt" / f"epoch_{epochs:03d}.npz")
+    outs = (o.run_dir / "metrics.json", o.run_dir / "config.json", checkpoint_path(o.run_dir, epochs))
     return Stage("fit", as_settings(asdict(cfg)), (*poses.outputs, o.scene / "images"), outs)
 
 

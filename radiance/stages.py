@@ -11,12 +11,7 @@ from typing import Callable
 from radiance.config import RunConfig
 from radiance.errors import InputError
 from radiance.files import check_writable
-
-
-def latest_epoch(run_dir: Path) -> int:
-    """Newest checkpoint epoch in RUN/ckpt (0 when none); radiance.train.fit.latest_epoch without drjit."""
-    names = [p.stem for p in (Path(run_dir) / "ckpt").glob("epoch_*.npz")]
-    return max((int(n[6:]) for n in names if n[6:].isdigit()), default=0)
+from radiance.train.checkpoint_files import latest_epoch
 
 
 def check_fit_target(cfg: RunConfig, run_dir: Path, resume: bool) -> None:

@@ -61,6 +61,6 @@ def _intrinsics_summary(cams) -> str:
         all_shared &= shared
         parts.append(f"{key} {v.min():.2f}" if shared else f"{key} {v.min():.2f}..{v.max():.2f}")
     c = cams[0]
-    fov_x, fov_y = (math.degrees(2 * math.atan(n / (2 * f))) for n, f in ((c.width, c.fx), (c.height, c.fy)))
+    fov_x, fov_y = (math.degrees(a) for a in c.fov)
     which = "" if all_shared else " (first image)"
     return f"pinhole, {', '.join(parts)} px; fov {fov_x:.1f} x {fov_y:.1f} deg{which}"

@@ -68,7 +68,7 @@ def fit_camera(cam: Camera, size: tuple[int, int], image: Path, where: str) -> C
                              f"ratio); use the images the poses were made from")
         sx, sy = w / cam.width, h / cam.height
         cam = replace(cam, fx=cam.fx * sx, fy=cam.fy * sy, cx=cam.cx * sx, cy=cam.cy * sy, width=w, height=h)
-    fov_x, fov_y = (math.degrees(2 * math.atan(n / (2 * f))) for n, f in ((w, cam.fx), (h, cam.fy)))
+    fov_x, fov_y = (math.degrees(a) for a in cam.fov)
     if max(fov_x, fov_y) > MAX_FOV_DEG:
         raise InputError(f"{where}: a field of view of {fov_x:.1f} x {fov_y:.1f} deg (fx {cam.fx:.2f}, fy "
                          f"{cam.fy:.2f} px for {w}x{h} px images) is wider than a pinhole camera's "

@@ -15,7 +15,6 @@ read with the dataset's (radiance.train.run).
 
 from __future__ import annotations
 
-import re
 from pathlib import Path
 
 import mitsuba as mi
@@ -28,18 +27,6 @@ from radiance.train.model import Model
 from radiance.train.optim import EXTRA_KEYS, load_moments, make_optimizer, moment_arrays
 from radiance.train.records import EpochTally
 from radiance.train.scene import Scene, scene_state, text_array
-
-
-def checkpoint_path(run_dir: Path, epoch: int) -> Path:
-    """RUN/ckpt/epoch_NNN.npz of ``epoch`` (1-based)."""
-    return Path(run_dir) / "ckpt" / f"epoch_{epoch:03d}.npz"
-
-
-def latest_epoch(run_dir: Path) -> int:
-    """Newest epoch with a checkpoint (ckpt/epoch_NNN.npz) in run_dir, 0 when none."""
-    found = [int(m.group(1)) for p in (Path(run_dir) / "ckpt").glob("epoch_*.npz")
-             if (m := re.fullmatch(r"epoch_(\d+)\.npz", p.name))]
-    return max(found, default=0)
 
 
 def subset(state: dict[str, np.ndarray], prefix: str) -> dict[str, np.ndarray]:

@@ -34,7 +34,8 @@ from radiance.render.image import render_image
 from radiance.schedule import fit_epochs
 from radiance.files import folder_lock, write_text
 from radiance.metrics import psnr, ssim
-from radiance.train.checkpoint import checkpoint_path, latest_epoch, load_checkpoint, restore, save_checkpoint
+from radiance.train.checkpoint import load_checkpoint, restore, save_checkpoint
+from radiance.train.checkpoint_files import checkpoint_path, latest_epoch
 from radiance.train.model import Model, Steps
 from radiance.train.optim import background_color, make_optimizer, set_learning_rates
 from radiance.train.rays import TrainRays, batch_size, training_rays

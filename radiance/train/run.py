@@ -17,7 +17,8 @@ from drjit.opt import Adam
 from radiance.config import RunConfig
 from radiance.data import Dataset, load_dataset
 from radiance.errors import InputError
-from radiance.train.checkpoint import checkpoint_path, latest_epoch, load_checkpoint, restore, subset
+from radiance.train.checkpoint import load_checkpoint, restore, subset
+from radiance.train.checkpoint_files import checkpoint_path, latest_epoch
 from radiance.train.model import Model
 from radiance.train.optim import background_color
 from radiance.train.registry import build_model, model_from_geometry

@@ -8,7 +8,6 @@ is world_from_cam's rotation, ``position`` the camera centre, ``fov`` vertical (
 from __future__ import annotations
 
 import logging
-import math
 
 import numpy as np
 
@@ -21,11 +20,6 @@ THUMB_PX = 96  # long side of the photo shown in each frustum
 MAX_POINTS = 100_000  # sparse points sent to the browser (a random subset beyond)
 BACK_OFF = 1.5  # the first view's distance from the box's centre, in the first photo's distances
 TRAIN_COLOR, HELD_OUT_COLOR, BOX_COLOR, POINT_COLOR = (20, 20, 20), (230, 110, 0), (20, 110, 230), (90, 90, 90)
-
-
-def fov_y(cam) -> float:
-    """Vertical field of view (radians) of a Camera."""
-    return 2.0 * math.atan(0.5 * cam.height / cam.fy)
 
 
 def draw_capture(scene_api, fitted: Fitted) -> None:
@@ -44,7 +38,7 @@ def draw_capture(scene_api, fitted: Fitted) -> None:
     held_out = set() if plan is None else set(plan.test.tolist())
     for i, (cam, photo) in enumerate(zip(cams, photos)):
         scene_api.add_camera_frustum(
-            f"/cameras/{i:04d}", fov=fov_y(cam), aspect=cam.width / cam.height, scale=0.04 * size,
+            f"/cameras/{i:04d}", fov=cam.fov[1], aspect=cam.width / cam.height, scale=0.04 * size,
             thickness=2.0, thickness_units="screen", color=HELD_OUT_COLOR if i in held_out else TRAIN_COLOR,
             image=None if photo is None else thumbnail(photo, THUMB_PX), format="jpeg",
             wxyz=quaternion(cam.world_from_cam[:3, :3]), position=cam.center)
@@ -73,4 +67,4 @@ def first_view(initial_camera, fitted: Fitted) -> None:
     initial_camera.position = tuple(center + distance * direction / np.linalg.norm(direction))
     initial_camera.look_at = tuple(center)
     initial_camera.up = tuple(scene_up(fitted))
-    initial_camera.fov = fov_y(cams[0])
+    initial_camera.fov = cams[0].fov[1]

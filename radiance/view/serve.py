@@ -13,8 +13,8 @@ from radiance.errors import InputError
 from radiance.export.fitted import Fitted, load_fitted
 from radiance.render.image import render_image
 from radiance.render.interpolate import quaternion
-from radiance.train.checkpoint import latest_epoch
-from radiance.view.capture import draw_capture, first_view, fov_y
+from radiance.train.checkpoint_files import latest_epoch
+from radiance.view.capture import draw_capture, first_view
 from radiance.view.frames import ViewPoint, frame_camera
 from radiance.view.viewer import CHUNK_RAYS, Viewer
 
@@ -24,7 +24,7 @@ IDLE_S = 0.5  # longest sleep between checks for a stop
 def first_photo_view(fitted: Fitted, size: int) -> ViewPoint:
     """The first photo's viewpoint on a ``size`` x ``size`` canvas."""
     cam = fitted.scene.cameras[0]
-    return ViewPoint(tuple(cam.center), tuple(quaternion(cam.world_from_cam[:3, :3])), fov_y(cam), size, size)
+    return ViewPoint(tuple(cam.center), tuple(quaternion(cam.world_from_cam[:3, :3])), cam.fov[1], size, size)
 
 
 def warm_up(fitted: Fitted, long_side: int) -> None:

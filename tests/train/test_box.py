@@ -17,7 +17,8 @@ from radiance.config import FieldConfig
 from radiance.field.grid import VoxelField
 from radiance.metrics import psnr
 from radiance.render.image import render_image
-from radiance.train.checkpoint import checkpoint_path, load_checkpoint
+from radiance.train.checkpoint import load_checkpoint
+from radiance.train.checkpoint_files import checkpoint_path
 from radiance.train import grid_model
 from radiance.train.grid_model import SHRINK_MARGIN, shrunk_box
 from radiance.train.records import read_metrics

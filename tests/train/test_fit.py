@@ -16,7 +16,8 @@ import pytest
 
 from radiance.cli import main
 from radiance.config import RunConfig
-from radiance.train.checkpoint import latest_epoch, load_checkpoint, restore, save_checkpoint
+from radiance.train.checkpoint import load_checkpoint, restore, save_checkpoint
+from radiance.train.checkpoint_files import latest_epoch
 from radiance.train.fit import train_step
 from radiance.train.optim import make_optimizer, set_learning_rates
 from radiance.train.rays import training_rays

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from radiance.cli import main
-from radiance.train.checkpoint import latest_epoch
+from radiance.train.checkpoint_files import latest_epoch
 from radiance.train.fit import train_step
 from radiance.train.optim import make_optimizer, set_learning_rates
 from radiance.train.rays import training_rays

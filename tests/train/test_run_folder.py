@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 from radiance.cli import main
-from radiance.train.checkpoint import latest_epoch
+from radiance.train.checkpoint_files import latest_epoch
 from radiance.train.records import read_metrics
 
 pytestmark = pytest.mark.slow

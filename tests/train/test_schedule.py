@@ -3,7 +3,8 @@
 import pytest
 
 from radiance.cli import main
-from radiance.train.checkpoint import checkpoint_path, load_checkpoint
+from radiance.train.checkpoint import load_checkpoint
+from radiance.train.checkpoint_files import checkpoint_path
 from radiance.train.rays import MIN_BATCH_RAYS, MIN_STEPS_PER_EPOCH, batch_size
 
 
