@@ -2,15 +2,15 @@
 
 Each system trains in its own process, one after another (never side by side), on a NeRF-synthetic
 folder (transforms_train.json / transforms_test.json, as `radiance synth` writes; rendered when missing:
-the table at 200x200, 100 training and 5 held-out views, few enough that the MLP NeRF's evaluation
-ends in about a minute), with a training-time budget for the grid and the NeRF; Mitsuba's reconstruction
-runs its whole schedule unless --mitsuba-minutes cuts it. Held-out PSNR is measured along the way
-(evaluation time not counted). Mitsuba's reconstruction is the mitsuba-tutorials notebook
-inverse_rendering/radiance_field_reconstruction.ipynb ported to such folders: pass the port's path with
---mitsuba (it writes OUT/metrics.json with stage, pass, res, iters, elapsed_s, psnr). Prints each
-system's PSNR against training time, its rays and samples per second (Mitsuba's samples are its loop's
-steps: each ray's chord through its box over the step, from the training cameras), the time each needs
-to reach the others' final PSNR, and the ratios.
+the table at 200x200, 100 training and 5 held-out views: the MLP NeRF renders about 200 rays/s here, so
+its evaluation of 5 views takes a quarter of an hour, of 25 over an hour), with a training-time budget for
+the grid and the NeRF; Mitsuba's reconstruction runs its whole schedule unless --mitsuba-minutes cuts it.
+Held-out PSNR is measured along the way (evaluation time not counted). Mitsuba's reconstruction is the
+mitsuba-tutorials notebook inverse_rendering/radiance_field_reconstruction.ipynb ported to such folders:
+pass the port's path with --mitsuba (it writes OUT/metrics.json with stage, pass, res, iters, elapsed_s,
+psnr). Prints each system's PSNR against training time, its rays and samples per second (Mitsuba's samples
+are its loop's steps: each ray's chord through its box over the step, from the training cameras), the time
+each needs to reach the others' final PSNR, and the ratios.
 
     .venv/bin/python benchmarks/peers.py [out/bench/peers_table200] --mitsuba PATH/mitsuba_relufield.py \\
         [--minutes 5] [--mitsuba-minutes 0] [--nerf-minutes 10] [--out out/bench/peers]
