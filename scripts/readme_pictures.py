@@ -209,7 +209,7 @@ def settled(viewer, eye: np.ndarray) -> bool:
     frame last sent) is the viewer's own record; the frames' count alone is no guide, as a browser reports a
     few cameras before it settles on the one it was given."""
     now = time.perf_counter()
-    for schedule in list(viewer._schedules.values()):
+    for schedule in viewer.schedules():
         shown = schedule.shown
         if (shown is not None and schedule.view == shown.view and shown.long_side == viewer.res
                 and np.allclose(shown.view.position, eye, atol=1e-3) and viewer.sent

@@ -107,6 +107,11 @@ class Viewer:
         self.status.content = note
         self.wake()
 
+    def schedules(self) -> list[Schedule]:
+        """A snapshot of each connected browser's Schedule (its latest camera and the frame last sent)."""
+        with self._lock:
+            return list(self._schedules.values())
+
     def wake(self) -> None:
         """End a ``wait`` now (from any thread): something wants drawing."""
         self._wake.set()
