@@ -1,5 +1,5 @@
 """How many pixels one grid cell spans on a run's true surfaces: the box grid's cells on the surfaces inside
-the box, the background grid's cells on those beyond it.
+the box, the background grid's (and its detail grid's) cells on those beyond it.
 
 Reads a fitted run of a `radiance synth` dataset: its depth maps (depth/<view>.exr) give each held-out
 pixel's true surface point p; the next pixel's ray meets that surface about z / fx further along the
@@ -58,8 +58,11 @@ def main() -> int:
             outer.append(1.0 / np.linalg.norm((v1 - v0) * outer_cells, axis=1))
     print(f"{run}: {len(ds.test)} held-out views of {ds.cameras[ds.test[0]].width}x{ds.cameras[ds.test[0]].height} "
           "px; pixels per cell on the true surfaces")
-    for name, spans, res in (("box grid", box, "x".join(str(n) for n in field.shape[::-1])),
-                             ("background grid", outer, f"{int(outer_cells)}^3")):
+    grids = [("box grid", box, "x".join(str(n) for n in field.shape[::-1])),
+             ("background grid", outer, f"{int(outer_cells)}^3")]
+    if field.detail_res:  # its cells are the background grid's, detail_res / outer_res times finer
+        grids.append(("detail grid", [s * outer_cells / field.detail_res for s in outer], f"{field.detail_res}^3"))
+    for name, spans, res in grids:
         if spans:
             s = np.concatenate(spans)
             print(f"  {name:16s} ({res}): median {np.median(s):5.1f}, 10-90% {np.percentile(s, 10):5.1f}-"

@@ -23,6 +23,8 @@ AUTO_GRID_RES_MAX = 160  # 160^3 with 12 features and Adam's moments: 2.9 GiB pe
 AUTO_START_FRACTION = 0.4  # 64 of 160, the fixed start that the table benchmarks were measured with
 AUTO_DISTORTION = 0.01  # with a background grid: beer 24.19 -> 24.90 dB at 6 epochs (README, photos)
 AUTO_ENTROPY = 0.01  # with a background grid, from a quarter of the run: clears the box's haze (README)
+# A config.json written before these settings existed: what its run had instead of the default
+BEFORE_SETTING = {"fit": {"entropy_weight": 0.0}, "field": {"outer_detail": 0}}
 
 
 @dataclass
@@ -40,6 +42,7 @@ class FieldConfig:
         small = empty). Keep it above FitConfig.weight_threshold, or no sample is coloured.
     outer_res: -1 (the default) is auto: 64 for photos, 0 for datasets with a known background colour
         such as synth renders; outer_samples: the background grid's samples per ray.
+    outer_detail: -1 (the default) is auto (train.grid_model.detail_resolution), resolved and saved.
     box: the region the fit chose to model, box_min then box_max (6 world-space floats), recorded when
         the box shrinks to the object after the coarse stage (None: the scene box). A record: the
         checkpoints' geometry is what places the grid when a run is resumed or rendered.
@@ -57,6 +60,10 @@ class FieldConfig:
     outer_res: int = setting(-1, "cells per axis of the background grid for what lies outside the box (floor, "
                                  "walls, room); 0 = none", parse=whole_number, model="grid",
                              default_text="64 for photos, 0 for renders with a known background")
+    outer_detail: int = setting(-1, "cells per axis of the background's colour detail grid (the texture of the "
+                                    "floor and walls in large photos); 0 = none", parse=whole_number, model="grid",
+                                default_text="from the photos' long side: 2x the background grid's up to "
+                                             "125 px, 3x to 175, 4x above")
     outer_samples: int = internal(64)
     box: tuple[float, ...] | None = internal(None)
     ndc: str = setting("auto", "model the scene in normalized device coordinates, samples linear in disparity "
@@ -209,15 +216,16 @@ class RunConfig:
     @staticmethod
     def from_json(text: str) -> RunConfig:
         """The config of ``to_json``; also a config.json of an older version: keys it lacks take their
-        defaults, except ``fit.entropy_weight`` (0: saved before the term existed, the run had none)."""
+        defaults, except ``fit.entropy_weight`` and ``field.outer_detail`` (0: saved before the term and
+        the grid existed, the run had neither)."""
         raw = json.loads(text)
         parts = {f.name: f.default_factory for f in dataclasses.fields(RunConfig) if dataclasses.is_dataclass(
             f.default_factory)}
         kwargs = {k: v for k, v in raw.items() if k not in parts}
         for key, cls in parts.items():
             values = dict(raw.get(key, {}))
-            if key == "fit" and key in raw:
-                values.setdefault("entropy_weight", 0.0)
+            if key in raw:
+                values = {**BEFORE_SETTING.get(key, {}), **values}
             kwargs[key] = cls(**_tuples(cls, values))
         return RunConfig(**kwargs)
 

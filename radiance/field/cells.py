@@ -29,6 +29,26 @@ class Corners:
 
 def corners(u: mi.Point3f, shape: tuple[int, int, int]) -> Corners:
     """The cells around unit-cube points u in a (Z, Y, X) grid, cell-centred and clamped."""
+    _, ny, nx = shape
+    return _corners(u, shape, lambda ix, iy, iz: (iz * ny + iy) * nx + ix)
+
+
+HASH_PRIMES = (1, 2654435761, 805459861)  # instant-ngp's spatial hash
+
+
+def hashed_corners(u: mi.Point3f, res: int, slots: int) -> Corners:
+    """The cells around unit-cube points u in a virtual res^3 grid stored in ``slots`` rows (a power of
+    two): row-major indices when the grid fits, else instant-ngp's spatial hash of the cell, so that
+    cells share rows (a collision blends their values; the cells a batch sees most win the gradient)."""
+    if res ** 3 <= slots:
+        return corners(u, (res, res, res))
+    mask = slots - 1
+    px, py, pz = HASH_PRIMES
+    return _corners(u, (res, res, res), lambda ix, iy, iz: ((ix * px) ^ (iy * py) ^ (iz * pz)) & mask)
+
+
+def _corners(u: mi.Point3f, shape: tuple[int, int, int], index) -> Corners:
+    """The 8 cells around u (cell-centred, clamped to the (Z, Y, X) ``shape``), numbered by index(ix, iy, iz)."""
     axes = []
     for coord, n in zip((u.x, u.y, u.z), shape[::-1]):
         x = dr.clip(coord, 0.0, 1.0) * n - 0.5
@@ -37,14 +57,13 @@ def corners(u: mi.Point3f, shape: tuple[int, int, int]) -> Corners:
         i0 = mi.UInt32(dr.clip(mi.Int32(lo), 0, n - 1))
         i1 = mi.UInt32(dr.clip(mi.Int32(lo) + 1, 0, n - 1))
         axes.append(((i0, 1.0 - frac), (i1, frac)))
-    _, ny, nx = shape
-    index, weight = [], []
+    cells, weight = [], []
     for iz, wz in axes[2]:
         for iy, wy in axes[1]:
             for ix, wx in axes[0]:
-                index.append((iz * ny + iy) * nx + ix)
+                cells.append(index(ix, iy, iz))
                 weight.append(wz * wy * wx)
-    return Corners(index, weight)
+    return Corners(cells, weight)
 
 
 def owned(flat):

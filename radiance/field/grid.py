@@ -24,7 +24,11 @@ its exit), so a floor, walls or a far room are modelled there instead of as floa
 fit's entropy term on each ray's box-only opacity clears the faint haze the box would otherwise keep). The
 outer grid holds density per outer cell: a sample's optical depth is softplus(raw + outer_shift) x the
 length of its interval in contracted space, in outer cells (_outer_span), so a wall is as opaque to a ray
-that samples it sparsely as to one that samples it densely.
+that samples it sparsely as to one that samples it densely. Where the photos resolve the background finer
+than its cells (cfg.outer_detail > 0), a detail grid of that many cells per axis adds to the first
+DETAIL_CHANNELS features of each background sample (the colour logits): values in hashed rows
+(field.cells.hashed_corners, at most DETAIL_SLOTS), so the finer cells cost memory only up to a bound; the
+coarse grid still holds the density, the detail grid the texture of the floor and walls.
 
 Forward-facing captures (``ndc``, a frame.NdcSpace): the box is a box of normalized device coordinates
 reaching from the near plane to infinity, so samples uniform in it are linear in disparity (as NeRF's
@@ -44,7 +48,7 @@ from scipy.ndimage import maximum_filter
 
 from radiance.config import FieldConfig
 from radiance.errors import InputError
-from radiance.field.cells import Corners, TouchedCells, blend, corners, owned
+from radiance.field.cells import Corners, TouchedCells, blend, corners, hashed_corners, owned
 from radiance.field.encoding import positional_encoding
 from radiance.field.mlp import MLP
 from radiance.field.volume import (RayOutput, binary_entropy, composite_weights, distortion, march, march_unbounded,
@@ -53,7 +57,9 @@ from radiance.field.volume import (RayOutput, binary_entropy, composite_weights,
 MLP_KEY = "mlp.weights"
 OUTER_SAMPLING = 2  # the background grid's sampling (state "outer_sampling"): 2, from the box's exit, per cell
 MIN_SHADED_OPACITY = 1e-3  # a ray's mean feature vector divides by its opacity, at least this
-GRID_KEYS = ("density", "features", "outer_density", "outer_features")  # updated sparsely while training
+GRID_KEYS = ("density", "features", "outer_density", "outer_features", "outer_detail")  # updated sparsely
+DETAIL_CHANNELS = 4  # the detail grid's channels: added to the colour logits and the first decoder feature
+DETAIL_SLOTS = 1 << 21  # rows of the detail grid at most (128^3; 32 MiB of values at 4 channels)
 
 
 def grid_shape(box_min, box_max, res: int) -> tuple[int, int, int]:
@@ -119,12 +125,20 @@ class VoxelField:
         outer_shape = (cfg.outer_res,) * 3 if self.outer else (2, 2, 2)
         self.outer_occupancy = np.ones(outer_shape, dtype=bool)
         self._outer_occ_array = mi.Bool(self.outer_occupancy.ravel())
+        self.detail_res = max(cfg.outer_detail, 0) if self.outer else 0  # an old run's config: -1, none
+        self.detail_slots = min(self.detail_res ** 3, DETAIL_SLOTS)
         self.params: dict = self.initial_params()  # the values rendered (load)
         self.touched: TouchedCells | None = None  # where a training render records the cells it looks up
 
     @property
     def shape(self) -> tuple[int, int, int]:
         return grid_shape(self.box_min, self.box_max, self.res)
+
+    @property
+    def grid_keys(self) -> tuple[str, ...]:
+        """The names of the grids this field has (GRID_KEYS, less the background's when it has none)."""
+        present = {"outer_density": self.outer, "outer_features": self.outer, "outer_detail": self.detail_res > 0}
+        return tuple(key for key in GRID_KEYS if present.get(key, True))
 
     @property
     def center(self) -> np.ndarray:
@@ -139,7 +153,8 @@ class VoxelField:
 
     def initial_params(self) -> dict:
         """Parameters for the optimizer: density (Z, Y, X, 1), features (Z, Y, X, C), MLP weights; with a
-        background grid also outer_density and outer_features (outer_res^3 cells)."""
+        background grid also outer_density and outer_features (outer_res^3 cells) and, with its detail grid,
+        outer_detail (detail_slots, DETAIL_CHANNELS)."""
         c = self.cfg.features
         params = {"density": dr.zeros(mi.TensorXf, (*self.shape, 1)),
                   "features": dr.zeros(mi.TensorXf, (*self.shape, c)), MLP_KEY: self.mlp.initial}
@@ -147,6 +162,8 @@ class VoxelField:
             n = self.cfg.outer_res
             params.update(outer_density=dr.zeros(mi.TensorXf, (n, n, n, 1)),
                           outer_features=dr.zeros(mi.TensorXf, (n, n, n, c)))
+        if self.detail_res:
+            params["outer_detail"] = dr.zeros(mi.TensorXf, (self.detail_slots, DETAIL_CHANNELS))
         return params
 
     def load(self, params) -> None:
@@ -160,7 +177,7 @@ class VoxelField:
         """Trilinear lookups of grid ``key`` at corners c: through the touched cells while training (the
         loaded optimizer records them and gradients are on), else straight from the grid."""
         grid = self.params[key]
-        channels = grid.shape[3]
+        channels = grid.shape[-1]
         if self.touched is not None and dr.grad_enabled(self.mlp_weights):
             return self.touched.lookup(key, grid.array, channels, c)
         return blend(grid.array, channels, c)
@@ -216,8 +233,17 @@ class VoxelField:
         """The feature vectors (C Floats) at world points; ``outer`` marks points whose features come from
         the outer grid (by_region: each grid is looked up at its own points only)."""
         return by_region(outer, p, lambda q: self._lookup("features", corners(self.unit(q), self.shape)),
-                         lambda q: self._lookup("outer_features", corners(self.outer_unit(q),
-                                                                          self.outer_occupancy.shape)))
+                         self._outer_features)
+
+    def _outer_features(self, p: mi.Point3f) -> list[mi.Float]:
+        """The feature vectors at background points: the outer grid's, plus the detail grid's in the first
+        DETAIL_CHANNELS where there is one."""
+        u = self.outer_unit(p)
+        feats = self._lookup("outer_features", corners(u, self.outer_occupancy.shape))
+        if not self.detail_res:
+            return feats
+        detail = self._lookup("outer_detail", hashed_corners(u, self.detail_res, self.detail_slots))
+        return [f + e for f, e in zip(feats, detail)] + feats[len(detail):]
 
     def color(self, p: mi.Point3f, d: mi.Array3f, outer: mi.Bool | None = None) -> mi.Array3f:
         """Colour (sRGB-encoded, [0, 1]) at world points seen along unit directions d, as an opaque surface
@@ -377,9 +403,12 @@ class VoxelField:
     def _outer_state(self, params) -> dict[str, np.ndarray]:
         if not self.outer:
             return {}
-        return {"outer_density": np.asarray(params["outer_density"]),
-                "outer_features": np.asarray(params["outer_features"]), "outer_occupancy": self.outer_occupancy,
-                "outer_sampling": np.array(OUTER_SAMPLING)}
+        out = {"outer_density": np.asarray(params["outer_density"]),
+               "outer_features": np.asarray(params["outer_features"]), "outer_occupancy": self.outer_occupancy,
+               "outer_sampling": np.array(OUTER_SAMPLING)}
+        if self.detail_res:
+            out["outer_detail"] = np.asarray(params["outer_detail"])
+        return out
 
     def params_from_state(self, state: dict) -> dict:
         """Parameters (for the optimizer) from ``state``'s arrays; also restores res and occupancy."""
@@ -405,6 +434,14 @@ class VoxelField:
             self._outer_occ_array = mi.Bool(self.outer_occupancy.ravel())
             params.update(outer_density=owned_tensor(state["outer_density"]),
                           outer_features=owned_tensor(state["outer_features"]))
+        if self.detail_res:
+            detail = state.get("outer_detail")
+            if detail is None or detail.shape != (self.detail_slots, DETAIL_CHANNELS):
+                have = "none" if detail is None else f"{detail.shape[0]} rows"
+                raise InputError(f"the checkpoint's background detail grid ({have}) is not the one "
+                                 f"--outer-detail {self.detail_res} asks for; resume with the --outer-detail "
+                                 f"it was fitted with (0: none)")
+            params["outer_detail"] = owned_tensor(detail)
         return params
 
 

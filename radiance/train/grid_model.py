@@ -1,7 +1,8 @@
 """GridModel: the voxel grid (VoxelField) and how it is fitted.
 
 Where the grid goes: the scene box (world), or for a forward-facing capture the NDC box of the photos'
-views (uses_ndc); a background grid beyond the box for photos of a real place (outer_resolution). How big:
+views (uses_ndc); a background grid beyond the box for photos of a real place (outer_resolution), with a
+colour detail grid finer than it (detail_resolution). How big:
 one voxel per pixel footprint unless the config says (auto_grid_res). While fitting: the grid grows from
 grid_res_start to grid_res in geometric steps (resolution_schedule), the occupancy grid is refreshed every
 occupancy_every steps after occupancy_start epochs, the box-entropy term is switched on after entropy_start
@@ -12,6 +13,7 @@ so the finer grids spend their cells on the object; the checkpoints' geometry re
 
 from __future__ import annotations
 
+import math
 from dataclasses import replace
 
 import numpy as np
@@ -26,6 +28,11 @@ from radiance.train.scene import Scene, scene_box
 SHRINK_ALPHA = 0.05  # per-step opacity from which a coarse cell counts as the object's when the box shrinks
 SHRINK_MARGIN = 0.1  # of the occupied region's longest side, added on every side (plus two coarse cells)
 SHRINK_MIN_GAIN = 0.9  # shrink only when the longest side becomes at most this fraction of the box's
+# The background detail grid, in background cells: twice as fine for photos up to 125 px along their long side,
+# then one more per DETAIL_PX_PER_FACTOR pixels, at most MAX_DETAIL_FACTOR (the background grid's 64^3 cells
+# span 2.5 pixels on the room's walls at 100 px, 13.4 at 500 px: benchmarks/background_footprint.py).
+DETAIL_PX_PER_FACTOR = 50
+MIN_DETAIL_FACTOR, MAX_DETAIL_FACTOR = 2, 4
 
 
 def outer_resolution(cfg: RunConfig, scene: Scene) -> int:
@@ -34,6 +41,22 @@ def outer_resolution(cfg: RunConfig, scene: Scene) -> int:
     if cfg.field.outer_res >= 0:
         return cfg.field.outer_res
     return 0 if scene.background is not None else 64
+
+
+def detail_resolution(cfg: RunConfig, scene: Scene, outer_res: int) -> int:
+    """Cells per axis of the background's detail grid: cfg.field.outer_detail, or for -1 (auto) outer_res
+    times the photos' long side over DETAIL_PX_PER_FACTOR, rounded, within [MIN_DETAIL_FACTOR,
+    MAX_DETAIL_FACTOR]; none without a background grid (InputError where one was asked for)."""
+    if outer_res <= 0:
+        if cfg.field.outer_detail > 0:
+            raise InputError("--outer-detail adds to the background grid, and this fit has none (--outer-res 0, "
+                             "a known background colour, or an NDC grid); give --outer-res N too, or drop it")
+        return 0
+    if cfg.field.outer_detail >= 0:
+        return cfg.field.outer_detail
+    long_side = float(np.median([max(c.width, c.height) for c in scene.cameras]))
+    factor = int(np.clip(math.floor(long_side / DETAIL_PX_PER_FACTOR + 0.5), MIN_DETAIL_FACTOR, MAX_DETAIL_FACTOR))
+    return outer_res * factor
 
 
 def uses_ndc(cfg: RunConfig, scene: Scene) -> bool:
@@ -117,20 +140,24 @@ class GridModel:
     @staticmethod
     def resolve_config(cfg: RunConfig, scene: Scene) -> RunConfig:
         """cfg with its automatic settings replaced by numbers for this scene, so the saved config repeats
-        the run: grid resolutions 0 (auto_grid_res; the start AUTO_START_FRACTION of the end), distortion and
-        entropy weights -1 (AUTO_DISTORTION and AUTO_ENTROPY with a background grid, else 0)."""
+        the run: grid resolutions 0 (auto_grid_res; the start AUTO_START_FRACTION of the end), the background
+        detail grid's -1 (detail_resolution), distortion and entropy weights -1 (AUTO_DISTORTION and
+        AUTO_ENTROPY with a background grid, else 0)."""
         f, fc = cfg.field, cfg.fit
-        if f.grid_res and f.grid_res_start and fc.distortion_weight >= 0 and fc.entropy_weight >= 0:
+        if (f.grid_res and f.grid_res_start and f.outer_detail >= 0 and fc.distortion_weight >= 0
+                and fc.entropy_weight >= 0):
             return cfg
+        outer_res = 0 if uses_ndc(cfg, scene) else outer_resolution(cfg, scene)
+        background = outer_res > 0
         if fc.distortion_weight < 0 or fc.entropy_weight < 0:
-            background = not uses_ndc(cfg, scene) and outer_resolution(cfg, scene) > 0
             if fc.distortion_weight < 0:
                 fc = replace(fc, distortion_weight=AUTO_DISTORTION if background else 0.0)
             if fc.entropy_weight < 0:
                 fc = replace(fc, entropy_weight=AUTO_ENTROPY if background else 0.0)
         res = f.grid_res or auto_grid_res(scene, *grid_box(cfg, scene))
         start = f.grid_res_start or max(8, round(AUTO_START_FRACTION * res))
-        return replace(cfg, field=replace(f, grid_res=res, grid_res_start=start), fit=fc)
+        detail = detail_resolution(cfg, scene, outer_res)
+        return replace(cfg, field=replace(f, grid_res=res, grid_res_start=start, outer_detail=detail), fit=fc)
 
     @classmethod
     def build(cls, cfg: RunConfig, scene: Scene) -> GridModel:
@@ -189,8 +216,7 @@ class GridModel:
     def learning_rates(self, progress: float) -> dict[str, float]:
         """cfg.fit.lr_grid for the grids and lr_mlp for the decoder, both decayed (decay_scale)."""
         scale = decay_scale(self.cfg.fit, progress)
-        keys = GRID_KEYS if self.field.outer else GRID_KEYS[:2]
-        rates = {key: self.cfg.fit.lr_grid * scale for key in keys}
+        rates = {key: self.cfg.fit.lr_grid * scale for key in self.field.grid_keys}
         rates[MLP_KEY] = self.base_lr * scale
         return rates
 

@@ -3,6 +3,7 @@
 import dataclasses
 import json
 
+import numpy as np
 import pytest
 
 from radiance import cli
@@ -21,13 +22,15 @@ def test_json_round_trip_keeps_every_setting():
     assert isinstance(again.fit.upsample_epochs, tuple)
 
 
-def test_a_config_saved_before_the_entropy_term_resumes_without_it():
+def test_a_config_saved_before_the_entropy_term_or_the_detail_grid_resumes_without_them():
     import json
 
     raw = json.loads(RunConfig.default().to_json())
     del raw["fit"]["entropy_weight"]
     assert RunConfig.from_json(json.dumps(raw)).fit.entropy_weight == 0.0
     assert RunConfig.from_json(RunConfig.default().to_json()).fit.entropy_weight == -1.0  # auto, as saved
+    del raw["field"]["outer_detail"]  # nor a background detail grid
+    assert RunConfig.from_json(json.dumps(raw)).field.outer_detail == 0
 
 
 def test_presets_differ_in_size():
@@ -44,7 +47,8 @@ def test_distortion_and_entropy_weights_are_on_by_default_only_with_a_background
 
     cfg = RunConfig.default()
     cfg = replace(cfg, field=replace(cfg.field, grid_res=32, grid_res_start=16))
-    photos = SimpleNamespace(background=None, frame=None, bounds=None)  # a real place: background grid
+    photos = SimpleNamespace(background=None, frame=None, bounds=None, cameras=photo_cameras(100))  # a real
+    # place: background grid
     synth = SimpleNamespace(background=[1.0, 1.0, 1.0], frame=None, bounds=None)  # known backdrop: box only
     forward = SimpleNamespace(background=None, frame=SimpleNamespace(forward_facing=True), bounds=[[1.0, 9.0]])
     weights = lambda c, d: (resolve_config(c, d).fit.distortion_weight, resolve_config(c, d).fit.entropy_weight)
@@ -55,6 +59,38 @@ def test_distortion_and_entropy_weights_are_on_by_default_only_with_a_background
     assert weights(bounded, photos) == (0.0, 0.0)
     chosen = replace(cfg, fit=replace(cfg.fit, distortion_weight=0.05, entropy_weight=0.0))
     assert weights(chosen, photos) == (0.05, 0.0)
+
+
+def photo_cameras(long_side: int) -> list:
+    """Four cameras of long_side x 3/4 long_side pixels around the origin."""
+    from radiance.camera import Camera, look_at
+
+    return [Camera(look_at(4.0 * np.array([np.cos(a), np.sin(a), 0.5]), [0, 0, 0]), long_side, long_side,
+                   long_side / 2, long_side * 3 / 8, long_side, long_side * 3 // 4) for a in (0, 1, 2, 3)]
+
+
+def test_the_background_detail_grid_follows_the_photos_size_and_is_resolved_and_saved():
+    from dataclasses import replace
+    from types import SimpleNamespace
+
+    from radiance.train.registry import resolve_config
+
+    cfg = RunConfig.default()
+    cfg = replace(cfg, field=replace(cfg.field, grid_res=32, grid_res_start=16))
+    detail = lambda c, px: resolve_config(c, SimpleNamespace(background=None, frame=None, bounds=None,
+                                                             cameras=photo_cameras(px))).field.outer_detail
+    assert [detail(cfg, px) for px in (32, 100, 124, 125, 158, 175, 500, 4000)] == [128, 128, 128, 192, 192, 256,
+                                                                                   256, 256]
+    assert detail(replace(cfg, field=replace(cfg.field, outer_res=32)), 500) == 128  # in background cells
+    assert detail(replace(cfg, field=replace(cfg.field, outer_res=0)), 500) == 0  # no background grid
+    with pytest.raises(InputError, match="--outer-res"):
+        detail(replace(cfg, field=replace(cfg.field, outer_res=0, outer_detail=128)), 500)
+    assert detail(replace(cfg, field=replace(cfg.field, outer_detail=96)), 100) == 96  # as asked
+    synth = SimpleNamespace(background=[1.0, 1.0, 1.0], frame=None, bounds=None, cameras=photo_cameras(500))
+    assert resolve_config(cfg, synth).field.outer_detail == 0
+    resolved = resolve_config(cfg, SimpleNamespace(background=None, frame=None, bounds=None,
+                                                   cameras=photo_cameras(500)))
+    assert RunConfig.from_json(resolved.to_json()).field.outer_detail == 256
 
 
 # ---------------------------------------------------------------- flags from the dataclasses' metadata

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from drjit.opt import Adam
 
-from radiance.field.cells import TouchedCells, blend, corners
+from radiance.field.cells import TouchedCells, blend, corners, hashed_corners
 from radiance.train.optim import SparseAdam
 
 SHAPE = (5, 6, 7)  # (Z, Y, X)
@@ -104,3 +104,26 @@ def test_march_gives_every_occupied_step_inside_each_chord_ray_by_ray():
     assert len(want) > 100 and len(got) == len(want)
     assert [r for r, _ in got] == [r for r, _ in want]  # ray by ray, front to back
     assert np.allclose([t for _, t in got], [t for _, t in want], atol=2e-4)
+
+
+def test_hashed_corners_are_row_major_where_the_grid_fits_and_spread_over_the_slots_beyond():
+    u = points(2000, seed=4)
+    dense, fitted = corners(u, (16, 16, 16)), hashed_corners(u, 16, 1 << 12)  # 16^3 = 4096 rows: no hash
+    for a, b in zip(dense.index + dense.weight, fitted.index + fitted.weight):
+        assert np.array_equal(np.asarray(a), np.asarray(b))
+    slots = 1 << 12
+    hashed = hashed_corners(u, 64, slots)  # 262144 cells in 4096 rows
+    fine = corners(u, (64, 64, 64))
+    for a, b in zip(fine.weight, hashed.weight):  # the same cells and weights, other rows
+        assert np.array_equal(np.asarray(a), np.asarray(b))
+    rows = np.concatenate([np.asarray(i) for i in hashed.index])
+    cells = np.concatenate([np.asarray(i) for i in fine.index])
+    assert rows.max() < slots
+    x, y, z = (cells.astype(np.uint64) % 64, (cells.astype(np.uint64) // 64) % 64, cells.astype(np.uint64) // 4096)
+    want = ((x * 1) ^ (y * 2654435761) ^ (z * 805459861)) % (1 << 32) & (slots - 1)  # 32-bit products
+    assert np.array_equal(rows, want)
+    # a cell always lands in the same row, and distinct cells fill the rows about as evenly as chance
+    distinct = np.unique(cells)
+    used = np.unique(want[np.unique(cells, return_index=True)[1]])
+    expected = slots * (1 - np.exp(-len(distinct) / slots))
+    assert len(used) > 0.9 * expected

@@ -187,3 +187,40 @@ def test_a_background_grid_sampled_the_earlier_way_is_refused_with_the_fix():
     del state["outer_sampling"]  # as written before the background grid was sampled from the box's exit
     with pytest.raises(InputError, match="fit the run again"):
         field.params_from_state(state)
+
+
+def test_the_detail_grid_adds_to_the_background_colour_features_only_and_is_checkpointed():
+    from radiance.errors import InputError
+    from radiance.field.cells import hashed_corners
+    from radiance.field.grid import DETAIL_CHANNELS
+
+    cfg = FieldConfig(grid_res=8, grid_res_start=8, features=6, hidden=8, outer_res=4, outer_detail=16)
+    field = VoxelField(cfg, [-1] * 3, [1] * 3, outer_near=0.5)
+    rng = np.random.default_rng(3)
+    params = {k: mi.TensorXf(rng.normal(size=v.shape).astype(np.float32)) if isinstance(v, mi.TensorXf) else v
+              for k, v in field.initial_params().items()}
+    assert params["outer_detail"].shape == (16 ** 3, DETAIL_CHANNELS)
+    dr.enable_grad(params["outer_detail"])
+    field.load(params)
+    pts = rng.uniform(-3, 3, size=(300, 3)).astype(np.float32)
+    p = mi.Point3f(pts.T)
+    outer = mi.Bool(np.abs(pts).max(axis=1) > 1)
+    got = field.features(p, outer)
+    u = field.outer_unit(p)
+    coarse = field._lookup("outer_features", corners(u, field.outer_occupancy.shape))
+    detail = field._lookup("outer_detail", hashed_corners(u, 16, 16 ** 3))
+    inner = field._lookup("features", corners(field.unit(p), field.shape))
+    far = np.asarray(outer)
+    for c in range(cfg.features):
+        want_far = np.asarray(coarse[c]) + (np.asarray(detail[c]) if c < DETAIL_CHANNELS else 0.0)
+        want = np.where(far, want_far, np.asarray(inner[c]))
+        assert np.allclose(np.asarray(got[c]), want, atol=1e-5)
+    dr.backward(sum(dr.sum(f) for f in field.features(p, outer)))
+    grad = np.asarray(dr.grad(params["outer_detail"])).reshape(-1, DETAIL_CHANNELS)
+    assert grad.sum() == pytest.approx(DETAIL_CHANNELS * far.sum(), rel=1e-4)  # trilinear weights sum to 1
+
+    state = field.state(params)
+    assert np.array_equal(np.asarray(field.params_from_state(state)["outer_detail"]), state["outer_detail"])
+    del state["outer_detail"]  # a run fitted without one, resumed with one
+    with pytest.raises(InputError, match="--outer-detail"):
+        field.params_from_state(state)

@@ -183,6 +183,22 @@ def test_resume_after_a_kill_matches_the_uninterrupted_run(data, whole, tmp_path
         assert got["loss"] == pytest.approx(want["loss"], rel=1e-4)
 
 
+def test_a_background_detail_grid_is_fitted_resumed_as_if_uninterrupted_and_rendered(data, tmp_path):
+    flags = ["--outer-res", "8", "--outer-detail", "24", "--background", "learned", "--epochs", "3"]
+    whole, part, log = tmp_path / "whole", tmp_path / "part", tmp_path / "fit.log"
+    assert main(["fit", str(data), "--out", str(whole), "--preset", "tiny", *flags, "--no-progress"]) == 0
+    proc = start_fit(data, part, log, *flags)
+    wait_for_steps(proc, log, 3)
+    proc.send_signal(signal.SIGINT)
+    assert proc.wait(timeout=600) == 130
+    assert main(["fit", "--resume", str(part), "--no-progress"]) == 0
+    same_epochs(part, whole)
+    detail = load_checkpoint(part / "ckpt" / "epoch_003.npz")["field.outer_detail"]
+    assert detail.shape == (24 ** 3, 4) and 0 < np.count_nonzero(detail.any(axis=1)) < 24 ** 3  # looked-up rows
+    assert json.loads((part / "config.json").read_text())["field"]["outer_detail"] == 24
+    assert main(["render", str(part), "--no-orbit", "--no-progress"]) == 0
+
+
 def test_fit_refuses_a_folder_that_holds_a_fit_and_resume_checks_flags(data, run, capsys):
     assert main(["fit", str(data), "--out", str(run), "--preset", "tiny", "--no-progress"]) == 2
     assert "--resume" in capsys.readouterr().err
@@ -203,11 +219,13 @@ def test_bad_checkpoint_is_one_line_error(run, tmp_path, capsys):
     assert main(["render", str(tmp_path / "nothing")]) == 2
 
 
-@pytest.mark.parametrize("background_grid", [False, True])
-def test_steady_state_steps_compile_no_new_kernels(data, background_grid):
+@pytest.mark.parametrize("background_grid, detail", [(False, 0), (True, 0), (True, 24), (True, 160)])
+def test_steady_state_steps_compile_no_new_kernels(data, background_grid, detail):
     cfg = RunConfig.tiny()
-    if background_grid:  # as photos get it: background grid, distortion and box-entropy terms
+    if background_grid:  # as photos get it: background grid, distortion and box-entropy terms; a detail grid
+        # in rows of its own (24^3) or hashed (160^3 cells in 2^21 rows)
         cfg.field.outer_res, cfg.fit.distortion_weight, cfg.fit.entropy_weight = 8, 0.01, 0.01
+        cfg.field.outer_detail = detail
     ds = load_dataset(data)
     model = build_model(cfg, scene_of(ds))
     model.field.entropy_on = background_grid  # fit() switches it on a quarter into the run
