@@ -31,10 +31,11 @@ RUN_BUDGET_MINUTES = 20.0
 RUN_EPOCH_RAYS = 1_000_000
 # Training rays per second on 2 cores, by what is fitted: "grid" a bounded grid (on 2026-12-17 with deferred
 # shading the 200-pixel glossy scene trained at 13.7k, the table at 11.3k), "grid+background" a grid with its
-# background grid, as photos are fitted (`radiance run` on beer, the same evening: 7.5k over its 9 epochs,
-# 5.0-6.0k in the first three and 9.8-10.0k from the sixth as the box clears), "nerf" 94 rays/s at the
-# paper's settings. Rounded down; a kind not listed is assumed to be as slow as the slowest listed.
-ASSUMED_RAYS_PER_S = {"grid": 11000.0, "grid+background": 7000.0, "nerf": 90.0}
+# background grid and colour detail grid, as photos are fitted (2026-12-18: beer at downscale 8 over its 9
+# epochs 4.7k, 2.3k in the first and 6.3-6.8k from the fifth as the box clears; the room at 100 px 4.7k, at
+# 500 px 6.1k; without the detail grid beer's `radiance run` had 7.5k), "nerf" 94 rays/s at the paper's
+# settings. Rounded down; a kind not listed is assumed to be as slow as the slowest listed.
+ASSUMED_RAYS_PER_S = {"grid": 11000.0, "grid+background": 4500.0, "nerf": 90.0}
 
 
 def assumed_rate(kind: str) -> float:

@@ -56,8 +56,8 @@ def test_the_plan_names_images_rays_epochs_and_the_time_it_expects():
     text = plan_text(62, 71, 240, 426, 2, 20.0, "grid+background")
     rays = 62 * 240 * 426
     assert text.startswith(f"plan: 62 training images of 71 at 240x426 px, {rays / 1e6:.2f} M rays per epoch, "
-                           "2 epochs: about 30 min of training at an assumed 7k rays/s (grid+background)")
-    assert text.endswith(f"the 20-minute budget stops it first, at about {1200 * 7000 / rays:.2g} epochs")
+                           "2 epochs: about 47 min of training at an assumed 4.5k rays/s (grid+background)")
+    assert text.endswith(f"the 20-minute budget stops it first, at about {1200 * 4500 / rays:.2g} epochs")
     assert plan_text(10, 12, 48, 48, 6, 0.0, "grid").endswith("about 13 s of training at an assumed 11k rays/s (grid)")
     assert plan_text(10, 12, 48, 48, 6, 20.0, "grid").endswith("within the 20-minute budget")
 
@@ -88,12 +88,12 @@ def test_fit_config_fills_in_the_schedule_from_the_posed_photos(tmp_path):
     rays = n_train * width * height
     assert auto.downscale == 4 and n_train == 14 and width == 250
     assert auto.fit.epochs == min(default_epochs(rays),
-                                  int(RUN_BUDGET_MINUTES * 60 * ASSUMED_RAYS_PER_S["grid+background"] // rays)) == 12
+                                  int(RUN_BUDGET_MINUTES * 60 * ASSUMED_RAYS_PER_S["grid+background"] // rays)) == 8
     assert cfg.fit.epochs == 0  # the requested config is left as it was (0: sized to the dataset)
     assert fit_config(options(tmp_path, cfg, res=300, auto_epochs=True)).downscale == 4  # at most 300 px
     short = replace(cfg, fit=replace(cfg.fit, budget_minutes=5.0))
     assert fit_config(options(tmp_path, short, auto_downscale=True, auto_epochs=True)).fit.epochs == int(
-        5 * 60 * ASSUMED_RAYS_PER_S["grid+background"] // rays)  # the budget's, fewer than the dataset's 12
+        5 * 60 * ASSUMED_RAYS_PER_S["grid+background"] // rays)  # the budget's, fewer than the 20 minutes' 8
     full = fit_config(options(tmp_path, cfg))  # 14 x 1000 x 750 rays: one epoch holds 8 M
     assert full.fit.epochs == 1 and full.downscale == 1
     asked = replace(cfg, fit=replace(cfg.fit, epochs=7))
