@@ -19,7 +19,9 @@ from radiance.settings import (MODELS, direction, folder, internal, positive_flo
                                vector3, weight, whole_number)
 
 
-AUTO_GRID_RES_MAX = 160  # 160^3 with 12 features and Adam's moments: 2.9 GiB peak on the 200-pixel table
+# 224 cells (photos above ~220 px): the 500-px arc 24.35 dB held out against 24.09 at 160; 160^3 with 12
+# features peaked at 1.2-1.6 GiB on the 200-pixel scenes, which stay below the cap (147 cells on the table)
+AUTO_GRID_RES_MAX = 224
 AUTO_START_FRACTION = 0.4  # 64 of 160, the fixed start that the table benchmarks were measured with
 AUTO_DISTORTION = 0.01  # with a background grid: beer 24.19 -> 24.90 dB at 6 epochs (README, photos)
 AUTO_ENTROPY = 0.01  # with a background grid, from a quarter of the run: clears the box's haze (README)
@@ -40,8 +42,9 @@ class FieldConfig:
     view_freqs: positional-encoding frequencies of the viewing direction fed to the decoder.
     alpha_init: opacity of one first-resolution march step in an untrained grid (sets the softplus shift;
         small = empty). Keep it above FitConfig.weight_threshold, or no sample is coloured.
-    outer_res: -1 (the default) is auto: 64 for photos, 0 for datasets with a known background colour
-        such as synth renders; outer_samples: the background grid's samples per ray.
+    outer_res: -1 (the default) is auto (train.grid_model.outer_resolution): 64 or 96 for photos, 0 for
+        datasets with a known background colour such as synth renders; outer_samples: the background
+        grid's samples per ray.
     outer_detail: -1 (the default) is auto (train.grid_model.detail_resolution), resolved and saved.
     box: the region the fit chose to model, box_min then box_max (6 world-space floats), recorded when
         the box shrinks to the object after the coarse stage (None: the scene box). A record: the
@@ -59,11 +62,12 @@ class FieldConfig:
     alpha_init: float = internal(4e-3)
     outer_res: int = setting(-1, "cells per axis of the background grid for what lies outside the box (floor, "
                                  "walls, room); 0 = none", parse=whole_number, model="grid",
-                             default_text="64 for photos, 0 for renders with a known background")
+                             default_text="64 for photos, 96 above 200 px on their long side; 0 for renders "
+                                          "with a known background")
     outer_detail: int = setting(-1, "cells per axis of the background's colour detail grid (the texture of the "
                                     "floor and walls in large photos); 0 = none", parse=whole_number, model="grid",
-                                default_text="from the photos' long side: 2x the background grid's up to "
-                                             "125 px, 3x to 175, 4x above")
+                                default_text="from the photos' long side: 128 up to 125 px, 192 to 175, 256 "
+                                             "above, at least 2x the background grid's")
     outer_samples: int = internal(64)
     box: tuple[float, ...] | None = internal(None)
     ndc: str = setting("auto", "model the scene in normalized device coordinates, samples linear in disparity "

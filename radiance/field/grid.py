@@ -59,7 +59,7 @@ OUTER_SAMPLING = 2  # the background grid's sampling (state "outer_sampling"): 2
 MIN_SHADED_OPACITY = 1e-3  # a ray's mean feature vector divides by its opacity, at least this
 GRID_KEYS = ("density", "features", "outer_density", "outer_features", "outer_detail")  # updated sparsely
 DETAIL_CHANNELS = 4  # the detail grid's channels: added to the colour logits and the first decoder feature
-DETAIL_SLOTS = 1 << 21  # rows of the detail grid at most (128^3; 32 MiB of values at 4 channels)
+DETAIL_SLOTS = 1 << 23  # rows of the detail grid at most (128 MiB of values at 4 channels; 2^21 before 2026-12-18)
 
 
 def grid_shape(box_min, box_max, res: int) -> tuple[int, int, int]:
@@ -434,13 +434,15 @@ class VoxelField:
             self._outer_occ_array = mi.Bool(self.outer_occupancy.ravel())
             params.update(outer_density=owned_tensor(state["outer_density"]),
                           outer_features=owned_tensor(state["outer_features"]))
-        if self.detail_res:
+        if self.detail_res:  # its rows are the checkpoint's (fewer where it was fitted with fewer DETAIL_SLOTS)
             detail = state.get("outer_detail")
-            if detail is None or detail.shape != (self.detail_slots, DETAIL_CHANNELS):
+            rows = 0 if detail is None else detail.shape[0]
+            if detail is None or detail.shape[1:] != (DETAIL_CHANNELS,) or not 0 < rows <= self.detail_res ** 3:
                 have = "none" if detail is None else f"{detail.shape[0]} rows"
                 raise InputError(f"the checkpoint's background detail grid ({have}) is not the one "
                                  f"--outer-detail {self.detail_res} asks for; resume with the --outer-detail "
                                  f"it was fitted with (0: none)")
+            self.detail_slots = rows
             params["outer_detail"] = owned_tensor(detail)
         return params
 

@@ -28,25 +28,38 @@ from radiance.train.scene import Scene, scene_box
 SHRINK_ALPHA = 0.05  # per-step opacity from which a coarse cell counts as the object's when the box shrinks
 SHRINK_MARGIN = 0.1  # of the occupied region's longest side, added on every side (plus two coarse cells)
 SHRINK_MIN_GAIN = 0.9  # shrink only when the longest side becomes at most this fraction of the box's
-# The background detail grid, in background cells: twice as fine for photos up to 125 px along their long side,
-# then one more per DETAIL_PX_PER_FACTOR pixels, at most MAX_DETAIL_FACTOR (the background grid's 64^3 cells
-# span 2.5 pixels on the room's walls at 100 px, 13.4 at 500 px: benchmarks/background_footprint.py).
+# The background grid's cells per axis: on the 100-px room 64 beat 48 and 128 (finer cells fit the photos, not
+# the room); on the 500-px arc 96 reached 24.09 dB held out against 64's 23.81 (the walls' depth finer).
+OUTER_RES, OUTER_RES_FINE, OUTER_FINE_PX = 64, 96, 200
+# The background detail grid: OUTER_RES cells per axis times a factor, 2 for photos up to 125 px along their
+# long side, then one more per DETAIL_PX_PER_FACTOR pixels, at most MAX_DETAIL_FACTOR (the background grid's
+# 64^3 cells span 2.5 pixels on the room's walls at 100 px, 13.4 at 500 px: benchmarks/background_footprint.py;
+# at 500 px 384 scored as 256 did), and at least MIN_DETAIL_FACTOR times the background grid's.
 DETAIL_PX_PER_FACTOR = 50
 MIN_DETAIL_FACTOR, MAX_DETAIL_FACTOR = 2, 4
 
 
 def outer_resolution(cfg: RunConfig, scene: Scene) -> int:
-    """Cells per axis of the background grid: cfg.field.outer_res, or for -1 (auto) 64 when the scene has
-    no known background colour (photos of a real place) and 0 when it has one (synth renders)."""
+    """Cells per axis of the background grid: cfg.field.outer_res, or for -1 (auto) 0 when the scene has a
+    known background colour (synth renders), else (photos of a real place) OUTER_RES, or OUTER_RES_FINE for
+    photos longer than OUTER_FINE_PX on their long side."""
     if cfg.field.outer_res >= 0:
         return cfg.field.outer_res
-    return 0 if scene.background is not None else 64
+    if scene.background is not None:
+        return 0
+    return OUTER_RES_FINE if long_side(scene) > OUTER_FINE_PX else OUTER_RES
+
+
+def long_side(scene: Scene) -> float:
+    """The photos' median long side in pixels."""
+    return float(np.median([max(c.width, c.height) for c in scene.cameras]))
 
 
 def detail_resolution(cfg: RunConfig, scene: Scene, outer_res: int) -> int:
-    """Cells per axis of the background's detail grid: cfg.field.outer_detail, or for -1 (auto) outer_res
+    """Cells per axis of the background's detail grid: cfg.field.outer_detail, or for -1 (auto) OUTER_RES
     times the photos' long side over DETAIL_PX_PER_FACTOR, rounded, within [MIN_DETAIL_FACTOR,
-    MAX_DETAIL_FACTOR]; none without a background grid (InputError where one was asked for)."""
+    MAX_DETAIL_FACTOR], and at least MIN_DETAIL_FACTOR x outer_res; none without a background grid
+    (InputError where one was asked for)."""
     if outer_res <= 0:
         if cfg.field.outer_detail > 0:
             raise InputError("--outer-detail adds to the background grid, and this fit has none (--outer-res 0, "
@@ -54,9 +67,9 @@ def detail_resolution(cfg: RunConfig, scene: Scene, outer_res: int) -> int:
         return 0
     if cfg.field.outer_detail >= 0:
         return cfg.field.outer_detail
-    long_side = float(np.median([max(c.width, c.height) for c in scene.cameras]))
-    factor = int(np.clip(math.floor(long_side / DETAIL_PX_PER_FACTOR + 0.5), MIN_DETAIL_FACTOR, MAX_DETAIL_FACTOR))
-    return outer_res * factor
+    factor = int(np.clip(math.floor(long_side(scene) / DETAIL_PX_PER_FACTOR + 0.5), MIN_DETAIL_FACTOR,
+                         MAX_DETAIL_FACTOR))
+    return max(OUTER_RES * factor, MIN_DETAIL_FACTOR * outer_res)
 
 
 def uses_ndc(cfg: RunConfig, scene: Scene) -> bool:

@@ -70,6 +70,7 @@ class SparseAdam(Adam):
     def _sparse_step(self, key: str) -> None:
         value, promoted, lr, (t, m, v, v_max) = self.state[key]
         t = t + 1
+        dr.make_opaque(t)  # Adam starts it as a literal: its bias correction would be baked into a new kernel each step
         self.state[key] = (value, promoted, lr, (t, m, v, v_max))
         touched = self.touched.by_key.get(key)
         if touched is None:  # the batch missed this grid

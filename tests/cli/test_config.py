@@ -69,6 +69,19 @@ def photo_cameras(long_side: int) -> list:
                    long_side / 2, long_side * 3 / 8, long_side, long_side * 3 // 4) for a in (0, 1, 2, 3)]
 
 
+def test_the_background_grid_is_finer_for_large_photos_and_absent_for_a_known_background():
+    from dataclasses import replace
+    from types import SimpleNamespace
+
+    from radiance.train.grid_model import outer_resolution
+
+    cfg = RunConfig.default()
+    scene = lambda px, background=None: SimpleNamespace(background=background, cameras=photo_cameras(px))  # noqa: E731
+    assert [outer_resolution(cfg, scene(px)) for px in (100, 158, 200, 201, 500, 4000)] == [64, 64, 64, 96, 96, 96]
+    assert outer_resolution(cfg, scene(500, background=[1.0, 1.0, 1.0])) == 0
+    assert outer_resolution(replace(cfg, field=replace(cfg.field, outer_res=32)), scene(500)) == 32  # as asked
+
+
 def test_the_background_detail_grid_follows_the_photos_size_and_is_resolved_and_saved():
     from dataclasses import replace
     from types import SimpleNamespace
@@ -81,7 +94,8 @@ def test_the_background_detail_grid_follows_the_photos_size_and_is_resolved_and_
                                                              cameras=photo_cameras(px))).field.outer_detail
     assert [detail(cfg, px) for px in (32, 100, 124, 125, 158, 175, 500, 4000)] == [128, 128, 128, 192, 192, 256,
                                                                                    256, 256]
-    assert detail(replace(cfg, field=replace(cfg.field, outer_res=32)), 500) == 128  # in background cells
+    assert detail(replace(cfg, field=replace(cfg.field, outer_res=32)), 500) == 256  # the photos' size decides
+    assert detail(replace(cfg, field=replace(cfg.field, outer_res=160)), 500) == 320  # twice the background's
     assert detail(replace(cfg, field=replace(cfg.field, outer_res=0)), 500) == 0  # no background grid
     with pytest.raises(InputError, match="--outer-res"):
         detail(replace(cfg, field=replace(cfg.field, outer_res=0, outer_detail=128)), 500)

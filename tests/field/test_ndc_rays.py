@@ -77,7 +77,7 @@ def test_auto_grid_puts_one_voxel_on_one_pixel_footprint():
     photos = SimpleNamespace(cameras=cams)
     assert auto_grid_res(photos, box[0], box[1], None) == 50  # side 2 / (4 units / 100 px)
     far = SimpleNamespace(cameras=[Camera(c.world_from_cam, 1000.0, 1000.0, 40.0, 30.0, 80, 60) for c in cams])
-    assert auto_grid_res(far, box[0], box[1], None) == 160  # capped
+    assert auto_grid_res(far, box[0], box[1], None) == 224  # capped
     fw, bounds = rig()
     space = frame.ndc_space(fw, bounds)
     nbox = frame.ndc_box(space, fw)

@@ -224,3 +224,28 @@ def test_the_detail_grid_adds_to_the_background_colour_features_only_and_is_chec
     del state["outer_detail"]  # a run fitted without one, resumed with one
     with pytest.raises(InputError, match="--outer-detail"):
         field.params_from_state(state)
+
+
+def test_a_checkpoints_detail_grid_keeps_the_rows_it_was_hashed_into():
+    """A run fitted when the detail grid held fewer rows (DETAIL_SLOTS was 2^21) renders with its own rows."""
+    from radiance.errors import InputError
+    from radiance.field.cells import hashed_corners
+    from radiance.field.grid import DETAIL_CHANNELS
+
+    cfg = FieldConfig(grid_res=8, grid_res_start=8, features=6, hidden=8, outer_res=4, outer_detail=16)
+    field = VoxelField(cfg, [-1] * 3, [1] * 3, outer_near=0.5)
+    state = field.state(field.initial_params())
+    rng = np.random.default_rng(5)
+    state["outer_detail"] = rng.normal(size=(1000, DETAIL_CHANNELS)).astype(np.float32)  # 16^3 cells in 1000 rows
+    field.load(field.params_from_state(state))
+    assert field.detail_slots == 1000
+    p = mi.Point3f(rng.uniform(-3, 3, size=(3, 200)).astype(np.float32))
+    got = field._outer_features(p)
+    u = field.outer_unit(p)
+    coarse = field._lookup("outer_features", corners(u, field.outer_occupancy.shape))
+    detail = field._lookup("outer_detail", hashed_corners(u, 16, 1000))
+    for c in range(DETAIL_CHANNELS):
+        assert np.allclose(np.asarray(got[c]), np.asarray(coarse[c]) + np.asarray(detail[c]), atol=1e-5)
+    state["outer_detail"] = np.zeros((16 ** 3 + 1, DETAIL_CHANNELS), np.float32)  # more rows than cells
+    with pytest.raises(InputError, match="--outer-detail"):
+        VoxelField(cfg, [-1] * 3, [1] * 3, outer_near=0.5).params_from_state(state)

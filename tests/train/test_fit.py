@@ -219,11 +219,11 @@ def test_bad_checkpoint_is_one_line_error(run, tmp_path, capsys):
     assert main(["render", str(tmp_path / "nothing")]) == 2
 
 
-@pytest.mark.parametrize("background_grid, detail", [(False, 0), (True, 0), (True, 24), (True, 160)])
+@pytest.mark.parametrize("background_grid, detail", [(False, 0), (True, 0), (True, 24), (True, 208)])
 def test_steady_state_steps_compile_no_new_kernels(data, background_grid, detail):
     cfg = RunConfig.tiny()
     if background_grid:  # as photos get it: background grid, distortion and box-entropy terms; a detail grid
-        # in rows of its own (24^3) or hashed (160^3 cells in 2^21 rows)
+        # in rows of its own (24^3) or hashed (208^3 cells in 2^23 rows)
         cfg.field.outer_res, cfg.fit.distortion_weight, cfg.fit.entropy_weight = 8, 0.01, 0.01
         cfg.field.outer_detail = detail
     ds = load_dataset(data)
@@ -271,7 +271,7 @@ def test_default_grid_follows_the_pixel_footprint_and_is_saved(data, tmp_path):
     centre = ds.bbox.mean(axis=0)
     footprint = np.median([np.linalg.norm(c.center - centre) / c.fx for c in ds.cameras])  # world units per pixel
     expected = round(float((ds.bbox[1] - ds.bbox[0]).max()) / footprint)
-    assert 16 <= expected < 64  # 32-pixel photos: far coarser than the 160 cap
+    assert 16 <= expected < 64  # 32-pixel photos: far coarser than the cap
     assert field["grid_res"] == expected and field["grid_res_start"] == round(0.4 * expected)
     assert json.loads((out / "metrics.json").read_text())[-1]["grid_res"] == expected
 
