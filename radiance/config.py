@@ -19,7 +19,7 @@ from radiance.settings import (MODELS, direction, folder, internal, positive_flo
                                vector3, weight, whole_number)
 
 
-# 224 cells (photos above ~220 px): the 500-px arc 24.35 dB held out against 24.09 at 160; 160^3 with 12
+# 224 cells (photos above ~220 px): the 500-px arc 24.33 dB held out against 24.09 at 160; 160^3 with 12
 # features peaked at 1.2-1.6 GiB on the 200-pixel scenes, which stay below the cap (147 cells on the table)
 AUTO_GRID_RES_MAX = 224
 AUTO_START_FRACTION = 0.4  # 64 of 160, the fixed start that the table benchmarks were measured with
