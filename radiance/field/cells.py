@@ -70,9 +70,11 @@ def owned(flat):
     """An evaluated copy of the flat array ``flat`` in memory Dr.Jit allocated. An array that wraps numpy's
     memory is gathered one float at a time (Dr.Jit cannot rely on its alignment for packet loads): measured
     12x slower for contiguous 4-float gathers, 2.4x for random ones; grids and moments from checkpoints
-    come from numpy."""
+    come from numpy. Returns once the copy is made: the kernel runs asynchronously, and numpy may free or
+    change its array as soon as this returns."""
     own = flat * dr.opaque(type(flat), 1.0)  # a copy Dr.Jit cannot elide
     dr.eval(own)
+    dr.sync_thread()
     return own
 
 

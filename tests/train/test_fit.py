@@ -92,11 +92,16 @@ def test_render_writes_every_file(run):
     assert iio.imread(run / "render" / "orbit.gif", index=None).shape[0] == 4
 
 
+# 3 epochs of 256 steps: a signal sent once the progress bar shows step 3 lands mid-epoch, however far the
+# fit has run on while the bar waited for its next refresh (up to 0.1 s; a whole 16-step epoch on a fast machine)
+LONG_EPOCHS = ("--epochs", "3", "--batch-rays", "32")
+
+
 @pytest.fixture(scope="module")
 def whole(data, tmp_path_factory):
     """An uninterrupted 3-epoch tiny fit of ``data``: what interrupted and resumed fits must reproduce."""
     out = tmp_path_factory.mktemp("whole") / "whole"
-    assert main(["fit", str(data), "--out", str(out), "--preset", "tiny", "--epochs", "3", "--no-progress"]) == 0
+    assert main(["fit", str(data), "--out", str(out), "--preset", "tiny", *LONG_EPOCHS, "--no-progress"]) == 0
     return out
 
 
@@ -131,7 +136,7 @@ def same_epochs(run, reference) -> None:
 def test_a_signal_stops_the_fit_at_a_step_and_resume_finishes_it_as_if_uninterrupted(data, whole, tmp_path, signum,
                                                                                        code):
     out, log = tmp_path / "run", tmp_path / "fit.log"
-    proc = start_fit(data, out, log, "--epochs", "3")
+    proc = start_fit(data, out, log, *LONG_EPOCHS)
     wait_for_steps(proc, log, 3)
     proc.send_signal(signum)
     assert proc.wait(timeout=600) == code
@@ -163,7 +168,7 @@ def test_a_second_fit_into_a_folder_in_use_is_refused(data, tmp_path):
 def test_resume_after_a_kill_matches_the_uninterrupted_run(data, whole, tmp_path):
     killed = tmp_path / "killed"
     cmd = [sys.executable, "-m", "radiance.cli", "fit", str(data), "--out", str(killed), "--preset", "tiny",
-           "--epochs", "3", "--no-progress"]
+           *LONG_EPOCHS, "--no-progress"]
     proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     deadline = time.time() + 120
     while not (killed / "ckpt" / "epoch_001.npz").exists() and time.time() < deadline and proc.poll() is None:

@@ -178,14 +178,24 @@ def test_fit_view_redraws_the_field_while_it_trains(data, tmp_path):
     from radiance.view.live import LiveView
     from radiance.view.viewer import Viewer
 
+    class Enough(Exception):
+        """The step hook's way out of the fit once the browser was sent three versions (or time ran out)."""
+
     out = tmp_path / "live"
     cfg = fit_config(build_parser().parse_args(["fit", str(data), "--out", str(out), "--preset", "tiny",
-                                                "--epochs", "2"]))
+                                                "--epochs", "100"]))
     with Viewer(port=0, res=96) as viewer, chromium() as driver:
         driver.get(viewer.url)
         wait_for(lambda: viewer.connected_at, 60, "browser connection")
-        run_fit(cfg, out, resume=False, progress=False, announce=lambda line: None,
-                on_step=LiveView(viewer, refresh_s=0.2))
+        live, deadline = LiveView(viewer, refresh_s=0.2), time.monotonic() + 120
+
+        def on_step(run):  # a redraw waits 4x the last draw's time: on a slow machine two epochs are too few
+            live(run)
+            if len({f.version for f in viewer.sent}) >= 3 or time.monotonic() > deadline:
+                raise Enough
+
+        with pytest.raises(Enough):  # the fit was still training when the last redraw came
+            run_fit(cfg, out, resume=False, progress=False, announce=lambda line: None, on_step=on_step)
         problems = logged_errors(driver)
     versions = sorted({f.version for f in viewer.sent})
     assert len(versions) >= 3, versions  # the first frame, then redraws as the parameters changed
