@@ -24,6 +24,7 @@ import time
 from pathlib import Path
 
 from radiance.cli import main as radiance
+from radiance.cores import sgemm_gflops
 
 
 def parse() -> argparse.Namespace:
@@ -43,22 +44,10 @@ def parse() -> argparse.Namespace:
     return p.parse_args()
 
 
-def sgemm_gflops(repeats: int = 10) -> float:
-    """numpy (OpenBLAS) float32 262144x64 @ 64x64 rate, GFLOP/s."""
-    import numpy as np
-
-    a = np.random.default_rng(0).random((262144, 64), dtype=np.float32)
-    b = np.random.default_rng(1).random((64, 64), dtype=np.float32)
-    a @ b
-    t0 = time.perf_counter()
-    for _ in range(repeats):
-        a @ b
-    return 2 * 262144 * 64 * 64 * repeats / (time.perf_counter() - t0) / 1e9
-
-
 def main() -> int:
     args = parse()
-    print(f"cores today: numpy sgemm 262144x64 @ 64x64 at {sgemm_gflops():.0f} GFLOP/s (quiet machine: 93-127)")
+    print(f"cores today: numpy sgemm 262144x64 @ 64x64 at {sgemm_gflops():.0f} GFLOP/s (radiance.cores, the figure "
+          "the fit's plan scales its rates by)")
     data, run = Path(args.data), Path(args.run)
     if not (data / "manifest.json").is_file():
         t0 = time.perf_counter()
@@ -69,8 +58,9 @@ def main() -> int:
     t0 = time.perf_counter()
     grid = ["--grid-res", str(args.grid_res)] if args.grid_res > 0 and args.preset == "default" else []
     epochs = ["--epochs", str(args.epochs)] if args.epochs > 0 else []
-    if radiance(["fit", str(data), "--out", str(run), "--preset", args.preset, "--no-progress", "--eval-every",
-                 str(args.eval_every), *epochs, *grid, *shlex.split(args.fit_args)]):
+    evals = ["--eval-every", str(args.eval_every)] if args.eval_every > 0 else []
+    if radiance(["fit", str(data), "--out", str(run), "--preset", args.preset, "--no-progress", *evals, *epochs, *grid,
+                 *shlex.split(args.fit_args)]):
         return 1
     wall = time.perf_counter() - t0
     from radiance.train.records import read_metrics
@@ -92,6 +82,8 @@ def main() -> int:
           f"{'met' if last.psnr >= 32 else 'not met'}, schedule <= 900 s {'met' if last.elapsed_s <= 900 else 'not met'}")
     peak_gib = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 2**20
     print(f"wall time with the evaluations: {wall:.1f} s; peak memory {peak_gib:.2f} GiB")
+    sgemm_gflops.cache_clear()
+    print(f"cores after: numpy sgemm at {sgemm_gflops():.0f} GFLOP/s")
     return 0
 
 

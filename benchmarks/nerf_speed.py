@@ -42,6 +42,8 @@ def main() -> int:
     import drjit as dr
     import mitsuba as mi
 
+    from radiance.cores import sgemm_gflops
+
     from radiance.config import RunConfig
     from radiance.data import load_dataset
     from radiance.train.fit import train_step
@@ -63,7 +65,8 @@ def main() -> int:
     times, samples = [], 0
     for i in range(args.warmup + args.steps):
         if i == args.warmup:
-            print(f"sgemm 256x256x4096 before timing: {gemm_rate():.0f} GFLOP/s")
+            print(f"sgemm 256x256x4096 before timing: {gemm_rate():.0f} GFLOP/s; the cores' sgemm "
+                  f"(radiance.cores) {sgemm_gflops():.0f} GFLOP/s")
         t0 = time.perf_counter()
         set_learning_rates(opt, model, i / 1000)
         loss, out = train_step(model, opt, rays, perm, n * i, n, i, background)

@@ -36,8 +36,8 @@ BEER = Path(__file__).resolve().parents[2] / "shared/data/beer/images"
 CASES = {"full": (range(71), None), "gap43": ([i for i in range(71) if not 31 <= i <= 34], None),
          "gap60": ([i for i in range(71) if not 30 <= i <= 36], None),
          "gap43_1080": ([i for i in range(71) if not 31 <= i <= 34], (1080, 1920))}
-STAGES = ("video", "read", "features", "match", "map", "bridge", "remap", "exhaustive", "exhaustive map",
-          "undistort", "write")
+STAGES = ("video", "read", "features", "match", "map", "bridge", "remap", "exhaustive", "exhaustive map", "loops",
+          "loop map", "undistort", "write")
 
 
 def cpu_seconds() -> float:

@@ -29,7 +29,7 @@ from typing import TYPE_CHECKING
 from radiance.config import RunConfig
 from radiance.errors import InputError
 from radiance.files import folder_lock, write_text
-from radiance.schedule import budget_epochs, default_downscale, fit_epochs
+from radiance.schedule import budget_epochs, default_downscale, fit_epochs, machine_gflops
 from radiance.stages import clear_run, fit_summary, run_fit, run_render
 from radiance.train.checkpoint_files import checkpoint_path, latest_epoch
 
@@ -71,8 +71,8 @@ class RunOptions:
 
     res: the training images' longest side is at most this many pixels (a whole-number downscale);
     auto_downscale: the default schedule's downscale instead (radiance.schedule.default_downscale);
-    auto_epochs: fit.epochs becomes the whole epochs that fit.budget_minutes holds at the assumed rate
-    (radiance.schedule.budget_epochs), at most the requested fit.epochs (0: the dataset's, fit_epochs).
+    auto_epochs: fit.epochs becomes the whole epochs that fit.budget_minutes holds at the rate expected on
+    these cores (radiance.schedule.budget_epochs), at most the requested fit.epochs (0: the dataset's, fit_epochs).
     """
 
     photos: Path
@@ -191,7 +191,7 @@ def fit_config(o: RunOptions) -> RunConfig:
         epochs = fit_epochs(cfg.fit.epochs, rays)
         if o.auto_epochs:
             kind = "grid+background" if cfg.model == "grid" else cfg.model  # photos: a background grid
-            epochs = min(epochs, budget_epochs(rays, cfg.fit.budget_minutes, kind))
+            epochs = min(epochs, budget_epochs(rays, cfg.fit.budget_minutes, kind, machine_gflops(cfg.device)))
         cfg = replace(cfg, fit=replace(cfg.fit, epochs=epochs))
     return cfg
 

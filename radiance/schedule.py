@@ -11,8 +11,9 @@ ends on a laptop, 2 cores, in at most RUN_BUDGET_MINUTES of training) with the p
 - Budget: RUN_BUDGET_MINUTES of training unless --budget says otherwise. The fit stops there, evaluates and
   checkpoints the partial epoch, and the renders and the report are made from that checkpoint.
 - Run epochs (unless --epochs is given): the dataset's epochs, or fewer when the budget holds fewer whole
-  epochs at ASSUMED_RAYS_PER_S (at least one). The rate is assumed, not measured: each epoch's line reports the real one; a slower machine
-  is stopped by the budget, a faster one finishes early.
+  epochs at the expected rate (at least one): the rate measured for what is fitted (MEASURED_RATES, with
+  the sgemm rate of the cores it was measured on) scaled by the sgemm rate these cores measure now
+  (radiance.cores). Each epoch's line reports the real one; a slower machine is stopped by the budget.
 """
 
 from __future__ import annotations
@@ -29,18 +30,36 @@ RUN_BUDGET_MINUTES = 20.0
 # training on 2 cores (2026-12-17); at its 500-px downscale of 3 an epoch is 6.2 M rays: 10-21 min at the
 # 5.0-10.0k rays/s it ran at (computed, not run)
 RUN_EPOCH_RAYS = 1_000_000
-# Training rays per second on 2 cores, by what is fitted: "grid" a bounded grid (on 2026-12-17 with deferred
-# shading the 200-pixel glossy scene trained at 13.7k, the table at 11.3k), "grid+background" a grid with its
-# background grid and colour detail grid, as photos are fitted (2026-12-18: beer at downscale 8 over its 9
-# epochs 4.7k, 2.3k in the first and 6.3-6.8k from the fifth as the box clears; the room at 100 px 4.7k, at
-# 500 px 6.1k; without the detail grid beer's `radiance run` had 7.5k), "nerf" 94 rays/s at the paper's
-# settings. Rounded down; a kind not listed is assumed to be as slow as the slowest listed.
-ASSUMED_RAYS_PER_S = {"grid": 11000.0, "grid+background": 4500.0, "nerf": 90.0}
+# (training rays per second, the cores' sgemm GFLOP/s (radiance.cores) as the fit started) by what is fitted,
+# measured on 2 cores over whole fits on 2026-12-18: "grid" a bounded grid (the 200-px table,
+# benchmarks/fit_speed.py --epochs 1: 4 M rays in 181.1 s, sgemm 120 before and 84 after: 102),
+# "grid+background" a grid with its background grid and colour detail grid, as photos are fitted (beer's
+# `radiance run`: 9 epochs of 0.86 M rays at 88x158 px in 848.5 s, sgemm 142), "nerf" the MLP NeRF at the
+# paper's settings (benchmarks/nerf_speed.py: 5.50 s per 1024-ray step, sgemm 102). The cores' speed wanders
+# (sgemm 84-142 within an hour on 2026-12-18): the plan's time is good to tens of percent. A kind not listed
+# is expected to be as slow as the slowest listed.
+MEASURED_RATES = {"grid": (22.1e3, 102.0), "grid+background": (9.1e3, 142.0), "nerf": (186.0, 102.0)}
 
 
-def assumed_rate(kind: str) -> float:
-    """Training rays per second assumed for ``kind`` (a model name, or "grid+background"; ASSUMED_RAYS_PER_S)."""
-    return ASSUMED_RAYS_PER_S.get(kind, min(ASSUMED_RAYS_PER_S.values()))
+def measured_rate(kind: str) -> tuple[float, float]:
+    """(training rays/s, sgemm GFLOP/s of the cores then) measured for ``kind`` (a model name, or
+    "grid+background"; MEASURED_RATES): a kind not listed gets the slowest."""
+    return MEASURED_RATES.get(kind, min(MEASURED_RATES.values()))
+
+
+def expected_rate(kind: str, gflops: float | None) -> float:
+    """Training rays per second expected for ``kind`` on cores whose sgemm runs at ``gflops`` (None: not
+    measured, as on the CUDA backend: the rate as measured)."""
+    rate, then = measured_rate(kind)
+    return rate if gflops is None else rate * gflops / then
+
+
+def machine_gflops(device: str) -> float | None:
+    """The sgemm rate the expected rates scale by: these cores' (radiance.cores) on the CPU backend, None
+    on CUDA (whose speed no CPU product tells)."""
+    from radiance.cores import sgemm_gflops
+
+    return sgemm_gflops() if device == "cpu" else None
 
 
 def default_epochs(rays_per_epoch: int) -> int:
@@ -61,23 +80,26 @@ def default_downscale(longest_px: int, full_size_rays: int) -> int:
     return max(nearest, math.ceil(math.sqrt(full_size_rays / RUN_EPOCH_RAYS)))
 
 
-def budget_epochs(rays_per_epoch: int, budget_minutes: float, kind: str) -> int:
-    """Whole epochs of ``rays_per_epoch`` rays that budget_minutes of training holds at the assumed rate of
-    ``kind`` (assumed_rate), at least 1."""
-    return max(1, math.floor(budget_minutes * 60 * assumed_rate(kind) / rays_per_epoch))
+def budget_epochs(rays_per_epoch: int, budget_minutes: float, kind: str, gflops: float | None) -> int:
+    """Whole epochs of ``rays_per_epoch`` rays that budget_minutes of training holds at the rate expected for
+    ``kind`` on cores of ``gflops`` (expected_rate), at least 1."""
+    return max(1, math.floor(budget_minutes * 60 * expected_rate(kind, gflops) / rays_per_epoch))
 
 
 def plan_text(n_train: int, n_images: int, width: int, height: int, epochs: int, budget_minutes: float,
-              kind: str) -> str:
+              kind: str, gflops: float | None) -> str:
     """The line a fit prints before it starts: images (count and training size), rays per epoch, epochs and
-    the training time expected at the assumed rate of ``kind`` (assumed_rate), and where a budget (0: none)
-    stops it."""
+    the training time expected for ``kind`` on cores of ``gflops`` (expected_rate), and where a budget (0:
+    none) stops it."""
     rays = n_train * width * height
-    rate = assumed_rate(kind)
+    rate = expected_rate(kind, gflops)
     expected = epochs * rays / rate
+    rate_then, gflops_then = measured_rate(kind)
+    speed = (f"these cores' sgemm {gflops:.0f} GFLOP/s; {kind} trained at {rate_then / 1e3:.3g}k where it ran at "
+             f"{gflops_then:g}" if gflops is not None else f"{kind}, as on 2 CPU cores")
     text = (f"plan: {n_train} training images of {n_images} at {width}x{height} px, {_count(rays)} rays per "
-            f"epoch, {epochs} epoch{'s' if epochs != 1 else ''}: {_minutes(expected)} of training at an assumed "
-            f"{rate / 1e3:.3g}k rays/s ({kind})")
+            f"epoch, {epochs} epoch{'s' if epochs != 1 else ''}: {_minutes(expected)} of training at an expected "
+            f"{rate / 1e3:.3g}k rays/s ({speed})")
     if budget_minutes > 0 and expected > budget_minutes * 60:
         reach = budget_minutes * 60 * rate / rays
         text += f"; the {budget_minutes:g}-minute budget stops it first, at about {reach:.2g} epochs"

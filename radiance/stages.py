@@ -37,7 +37,7 @@ def run_fit(cfg: RunConfig, run_dir: Path, resume: bool, progress: bool, announc
     backend.use_variant(cfg.device)
     from radiance.data import load_dataset
     from radiance.frame import describe
-    from radiance.schedule import fit_epochs, plan_text
+    from radiance.schedule import fit_epochs, machine_gflops, plan_text
     from radiance.train.fit import fit
     from radiance.train.grid_model import outer_resolution, uses_ndc
     from radiance.train.scene import scene_of
@@ -48,7 +48,7 @@ def run_fit(cfg: RunConfig, run_dir: Path, resume: bool, progress: bool, announc
     announce(f"scene frame: {describe(dataset.frame)}")
     if dataset.mask_convention is not None:
         announce(f"masks: {dataset.mask_convention}")
-    kind = cfg.model  # what the plan's assumed rate is for (radiance.schedule.assumed_rate)
+    kind = cfg.model  # what the plan's expected rate is for (radiance.schedule.expected_rate)
     if cfg.model == "grid":
         scene = scene_of(dataset)
         background = not uses_ndc(cfg, scene) and outer_resolution(cfg, scene) > 0
@@ -58,7 +58,7 @@ def run_fit(cfg: RunConfig, run_dir: Path, resume: bool, progress: bool, announc
         kind += "+background" if background else ""
     epochs = fit_epochs(cfg.fit.epochs, len(dataset.train) * dataset.width * dataset.height)  # as fit() resolves it
     announce(plan_text(len(dataset.train), len(dataset.names), dataset.width, dataset.height, epochs,
-                       cfg.fit.budget_minutes, kind))
+                       cfg.fit.budget_minutes, kind, machine_gflops(cfg.device)))
     return fit(dataset, cfg, Path(run_dir), resume=resume, progress=progress, on_step=on_step)
 
 

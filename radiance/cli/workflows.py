@@ -20,7 +20,7 @@ RUN_DEFAULTS = {  # radiance run's own defaults (radiance.schedule), as its --he
     "downscale": (f"the whole number that brings the photos' longest side nearest {DEFAULT_LONG_SIDE_PX} px, or a "
                   f"larger one where an epoch would exceed {RUN_EPOCH_RAYS / 1e6:g} M rays"),
     "budget": f"{RUN_BUDGET_MINUTES:g} minutes",
-    "epochs": ("as many as the budget holds at an assumed rate, at most the dataset's ("
+    "epochs": ("as many as the budget holds at the rate these cores are measured to train at, at most the dataset's ("
                f"{EPOCHS_RULE}; tiny: its own 6)")}
 
 

@@ -18,6 +18,7 @@ import numpy as np
 
 from radiance.files import write_text
 from radiance.poses import bridge as bridging
+from radiance.poses import loops as closing
 from radiance.poses.matching import is_sequence, sequence_evidence
 
 
@@ -160,8 +161,6 @@ def bridge(a: dict) -> dict:
     reaches across a seam matched again (with its two-view rotation); the pairs the first
     mapping's poses do not vouch for are deleted from it. Returns the seams (photo names, turn, pairs)
     and the pair counts."""
-    import pycolmap
-
     names, n = a["names"], len(a["names"])
     copy_database(a["database"], a["out_database"])
     inliers = verified_inliers(a["out_database"], names)
@@ -169,22 +168,48 @@ def bridge(a: dict) -> dict:
     segs = bridging.segments(n, bridging.chain_breaks(n, inliers, a["min_inliers"]), model_of)
     pairs = bridging.bridge_pairs(n, segs, {p for p, k in inliers.items() if k > 0}, a["near"])
     ids = image_ids(a["out_database"])
-    forget_pairs(a["out_database"], [(names[i], names[j]) for i, j in pairs], ids)  # COLMAP skips matched pairs
-    pairs_file = Path(a["out_database"]).with_name("bridge_pairs.txt")
-    write_text(pairs_file, "".join(f"{names[i]} {names[j]}\n" for i, j in pairs))
-    matching = pycolmap.FeatureMatchingOptions()
-    matching.num_threads = a["num_threads"]
-    pairing = pycolmap.ImportedPairingOptions()
-    pairing.match_list_path = str(pairs_file)
-    verification = pycolmap.TwoViewGeometryOptions()
-    verification.compute_relative_pose = True  # cam2_from_cam1: what each pair is judged by
-    pycolmap.match_image_pairs(a["out_database"], matching_options=matching, pairing_options=pairing,
-                               verification_options=verification)
-    found = read_pair_rotations(a["out_database"], names, pairs, ids)
+    found = match_pairs(a["out_database"], names, pairs, ids, "bridge_pairs.txt", a["num_threads"])
     keep, seams = bridging.judge_pairs(segs, rotations, found, a["near"])
     forget_pairs(a["out_database"], [(names[i], names[j]) for i, j in found if (i, j) not in keep], ids)
     return {"seams": [[names[m.a], names[m.b], m.turn_deg, m.pairs] for m in seams], "matched": len(pairs),
             "verified": sum(k >= a["min_inliers"] for k, _ in found.values()), "kept": len(keep)}
+
+
+def loops(a: dict) -> dict:
+    """Match a mapped walk's loop pairs (``radiance.poses.loops``) in a copy of the database.
+
+    a: database, names, pairs (positions in names), rotations (photo position -> cam_from_world, nested
+    lists, in the mapping's frame), min_inliers, out_database. The pairs whose two-view rotation those poses
+    do not vouch for are deleted from the copy. Returns the pair counts."""
+    names = a["names"]
+    copy_database(a["database"], a["out_database"])
+    pairs = [tuple(p) for p in a["pairs"]]
+    rotations = {int(i): np.asarray(r) for i, r in a["rotations"].items()}
+    ids = image_ids(a["out_database"])
+    found = match_pairs(a["out_database"], names, pairs, ids, "loop_pairs.txt", a["num_threads"])
+    keep = closing.agreeing_pairs(rotations, found, a["min_inliers"])
+    forget_pairs(a["out_database"], [(names[i], names[j]) for i, j in found if (i, j) not in keep], ids)
+    return {"matched": len(pairs), "kept": len(keep)}
+
+
+def match_pairs(database: str, names: list[str], pairs: list[tuple[int, int]], ids: dict[str, int], list_name: str,
+                num_threads: int) -> dict[tuple[int, int], tuple[int, np.ndarray | None]]:
+    """Match and verify ``pairs`` (again: their old matches are deleted first, as COLMAP skips matched pairs),
+    listed in the file ``list_name`` beside the database; (i, j) -> (inliers, cam_j_from_cam_i or None)."""
+    import pycolmap
+
+    forget_pairs(database, [(names[i], names[j]) for i, j in pairs], ids)
+    pairs_file = Path(database).with_name(list_name)
+    write_text(pairs_file, "".join(f"{names[i]} {names[j]}\n" for i, j in pairs))
+    matching = pycolmap.FeatureMatchingOptions()
+    matching.num_threads = num_threads
+    pairing = pycolmap.ImportedPairingOptions()
+    pairing.match_list_path = str(pairs_file)
+    verification = pycolmap.TwoViewGeometryOptions()
+    verification.compute_relative_pose = True  # cam2_from_cam1: what each pair is judged by
+    pycolmap.match_image_pairs(database, matching_options=matching, pairing_options=pairing,
+                               verification_options=verification)
+    return read_pair_rotations(database, names, pairs, ids)
 
 
 def copy_database(src: str, dst: str) -> None:
@@ -266,7 +291,8 @@ def undistort(a: dict) -> dict:
     return {}
 
 
-STAGES = {"features": features, "match": match, "map": mapping, "bridge": bridge, "undistort": undistort}
+STAGES = {"features": features, "match": match, "map": mapping, "bridge": bridge, "loops": loops,
+          "undistort": undistort}
 
 
 def main(argv: list[str]) -> int:

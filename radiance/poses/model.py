@@ -214,6 +214,16 @@ def load_sparse_model(sparse_dir) -> SparseModel:
     return SparseModel(names, cameras, xyz, err, per_image)
 
 
+def image_poses(sparse_dir) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+    """Image name -> ((3, 3) cam_from_world rotation, (3,) camera centre) of a COLMAP binary model, whatever
+    its cameras (the mapper's, with their distortion, too)."""
+    out = {}
+    for name, _, q, t, _ in _read_images_bin(_model_dir(sparse_dir) / "images.bin"):
+        r = quat_to_rotation(q)
+        out[name] = (r, -r.T @ np.asarray(t, dtype=np.float64))
+    return out
+
+
 def read_sparse_model(sparse_dir) -> tuple[list[str], list[Camera], np.ndarray]:
     """Image names (sorted), their pinhole Cameras and the (P, 3) float64 world points of a COLMAP model.
 

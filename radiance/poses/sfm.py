@@ -1,13 +1,13 @@
 """Photos -> COLMAP -> a posed scene folder: ``run_poses`` (``radiance poses PHOTOS --out SCENE``).
 
-Stages: video (a video in: its sharpest frames into SCENE/frames, ``video``); read (decode every photo;
-EXIF orientation applied in a working copy, unreadable files skipped by name: ``photos``); features
-(SIFT), match (a walk with its neighbours, an unordered set exhaustively: ``matching``), map, bridge and
-remap (a walk the sequential pass split or folded at a gap: ``bridge``), exhaustive (the last resort)
-and undistort, each in a child process (``colmap_stages``, started by ``stage_runner``, in the order
-of ``stage_chain``); write (images_{2,4,8}, poses_bounds.npy, transforms.json: ``dataset_files``). A stage
-is reused when nothing it depends on changed (``cache``); ``scene_folder`` keeps every write inside SCENE's
-own entries, and refuses before any work where it cannot.
+Stages: video (a video in: its sharpest frames into SCENE/frames, ``video``); read (decode every photo; EXIF
+orientation applied in a working copy, unreadable files skipped by name: ``photos``); features (SIFT), match
+(a walk with its neighbours, an unordered set exhaustively: ``matching``), map, bridge and remap (a walk the
+sequential pass split or folded at a gap: ``bridge``), exhaustive (the last resort), loops and loop map (a
+walk that passes the same views again: ``loops``) and undistort, each in a child process (``colmap_stages``,
+started by ``stage_runner``, in the order of ``stage_chain``); write (images_{2,4,8}, poses_bounds.npy,
+transforms.json: ``dataset_files``). A stage is reused when nothing it depends on changed (``cache``);
+``scene_folder`` keeps every write inside SCENE's own entries, and refuses before any work where it cannot.
 
 Bad photos. Fewer than 5 photos, an empty or missing folder, or an output it may not write fail before any
 work. Photos that do not register are named and left out of images/ and of every pose file. When fewer
@@ -63,6 +63,9 @@ class PosesResult:
     # each gap the sequential pass left (photo, next placed photo, turn in degrees the pairs matched across
     # it support or None, how many agree); see radiance.poses.bridge
     gaps: tuple[tuple[str, str, float | None, int], ...] = ()
+    # the walk's loop pairs (matched, kept: their rotation agrees with the poses, whether the mapping with
+    # them was kept), None when none were sought; see radiance.poses.loops
+    loops: tuple[int, int, bool] | None = None
 
     @property
     def is_sequence(self) -> bool:
@@ -177,7 +180,8 @@ def _pose(photos_dir: Path, scene: Path, intake: _Intake, opts: PosesOptions, ti
                        float(best["reproj"]), rows[:, 15:17].copy(), consecutive_rotation_jumps(model.cameras),
                        tuple(times), intake.in_place, float(matched.get("sequence_fraction", 0.0)),
                        tuple(mapped.get("dropped", ())), float(matched.get("neighbour_fraction", 0.0)),
-                       gaps=tuple((a, b, t, k) for a, b, t, k in mapped.get("seams", ())))
+                       gaps=tuple((a, b, t, k) for a, b, t, k in mapped.get("seams", ())),
+                       loops=tuple(mapped["loops"]) if "loops" in mapped else None)
 
 
 def _check_registered(photos_dir: Path, names: list[str], registered: list[str], log: Path) -> None:

@@ -2,10 +2,12 @@
 features -> match -> map, then, when a walk's sequential pass left photos out, split the model or broke
 the chain of neighbouring matches: bridge -> remap (``radiance.poses.bridge``), and only when that still
 places too few: exhaustive -> exhaustive map, the last resort (minutes more for a few dozen photos).
+A walk placed well enough then has its loops closed: loops -> loop map (``radiance.poses.loops``).
 
-Bridging and the last resort work on copies of the database (bridged.db, exhaustive.db), so the match
-stage's record keeps describing database.db. The result kept is the mapping that places the most photos
-in its largest model; on a tie the later one, which was built on matches judged against the earlier.
+Bridging, loop closing and the last resort work on copies of the database (bridged.db, closed.db,
+exhaustive.db), so the match stage's record keeps describing database.db. The result kept is the mapping that
+places the most photos in its largest model; on a tie the later one, which was built on matches judged against
+the earlier.
 """
 
 from __future__ import annotations
@@ -18,8 +20,9 @@ from typing import Callable, Iterator
 
 import numpy as np
 
-from radiance.poses import bridge, matching
+from radiance.poses import bridge, loops, matching
 from radiance.poses.cache import StageCache, fingerprint
+from radiance.poses.model import image_poses
 from radiance.poses.options import PosesOptions
 from radiance.poses.photos import MIN_PHOTOS, Photo
 from radiance.poses.progress import say
@@ -116,7 +119,8 @@ def run_sfm(photos: list[Photo], common: dict, work: Path, cache: StageCache, op
     if placed(mapped) < need_registered(n):
         say(f"only {placed(mapped)} of {n} photos placed after bridging; matching every pair (exhaustive), "
             f"the last resort")
-        key, matched, mapped = _exhaustive(common, work, cache, opts, times, key, matched, mapped)
+        return _exhaustive(common, work, cache, opts, times, key, matched, mapped)
+    key, mapped = _closed(common, work, cache, opts, times, key, mapped)
     return key, matched, mapped
 
 
@@ -149,6 +153,42 @@ def _bridged(common: dict, work: Path, cache: StageCache, opts: PosesOptions, ti
                    (work / "sparse_bridged").is_dir())
     kept = again if placed(again) >= placed(first) else first
     return key, {**kept, "seams": found["seams"]}
+
+
+def _closed(common: dict, work: Path, cache: StageCache, opts: PosesOptions, times: list, key: str,
+            mapped: dict) -> tuple[str, dict]:
+    """Close the mapped walk's loops and map again (``radiance.poses.loops``); (fingerprint, the mapping
+    kept: the new one unless it places fewer photos, with "loops": pairs matched, pairs kept, whether the
+    new mapping was kept). A walk that never comes back to a view it saw keeps its mapping as it is."""
+    names = common["names"]
+    index = {name: i for i, name in enumerate(names)}
+    poses = {index[name]: pose for name, pose in image_poses(mapped["models"][0]["dir"]).items() if name in index}
+    rotations = {i: r for i, (r, _) in poses.items()}
+    pairs = loops.loop_pairs(rotations, {i: c for i, (_, c) in poses.items()}, 2 * opts.overlap)
+    if not pairs:
+        return key, mapped
+    key = fingerprint(key, "loops", loops.LOOP_VIEW_DEG, loops.LOOP_REACH, loops.LOOP_PER_PHOTO, loops.LOOP_AGREE_DEG)
+    source = "bridged.db" if "seams" in mapped else "database.db"
+    copies = [work / "closed.db", work / "loop_pairs.txt"]
+
+    def closing() -> dict:
+        remove(copies)
+        with removed_on_failure(copies):
+            return run_stage("loops", {**common, "database": str(work / source), "pairs": pairs,
+                                       "rotations": {i: r.tolist() for i, r in rotations.items()},
+                                       "min_inliers": matching.MIN_INLIERS, "out_database": str(copies[0])},
+                             work, len(names))
+
+    found = cached(cache, times, "loops", key, closing, copies[0].is_file(), invalidates=("loop map",))
+    if not found["kept"]:
+        return key, {**mapped, "loops": [found["matched"], 0, False]}
+    key = fingerprint(key, "loop map")
+    again = cached(cache, times, "loop map", key,
+                   lambda: _map(common, work, len(names), opts, copies[0].name, "sparse_closed"),
+                   (work / "sparse_closed").is_dir())
+    closed = placed(again) >= placed(mapped)
+    return key, {**(again if closed else mapped), **{k: mapped[k] for k in ("seams",) if k in mapped},
+                 "loops": [found["matched"], found["kept"], closed]}
 
 
 def _exhaustive(common: dict, work: Path, cache: StageCache, opts: PosesOptions, times: list, key: str,

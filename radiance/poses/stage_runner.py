@@ -26,10 +26,11 @@ PROGRESS = {  # glog line -> (done, total) for each stage's progress bar
     "match": re.compile(r"Processing (?:image|block) \[(\d+)/(\d+)"),
     "map": re.compile(r"Registering image #\d+ \(num_reg_frames=(\d+)\)"),
     "bridge": re.compile(r"Processing block \[(\d+)/(\d+)"),
+    "loops": re.compile(r"Processing block \[(\d+)/(\d+)"),
     "undistort": re.compile(r"Undistorting image \[(\d+)/(\d+)\]"),
 }
 LABELS = {"features": "features", "match": "matching", "map": "mapping", "bridge": "bridging",
-          "undistort": "undistortion"}
+          "loops": "loop closing", "undistort": "undistortion"}
 GLOG_PREFIX = re.compile(r"^[IWEF]\d+ [\d:.]+ +\d+ \S+\] ")
 # what COLMAP, SQLite and Python print when a write finds the disk full
 DISK_FULL_SIGNS = ("No space left on device", "disk is full", "Disk quota exceeded", "out of disk space")

@@ -19,8 +19,9 @@ from radiance.errors import InputError
 from radiance.pipeline import RunOptions, fit_config, run_pipeline
 from radiance.poses import PosesOptions
 from radiance.data import training_size
-from radiance.schedule import (ASSUMED_RAYS_PER_S, RUN_BUDGET_MINUTES, RUN_EPOCH_RAYS, budget_epochs,
-                               default_downscale, default_epochs, fit_epochs, plan_text)
+from radiance.cores import sgemm_gflops
+from radiance.schedule import (MEASURED_RATES, RUN_BUDGET_MINUTES, RUN_EPOCH_RAYS, budget_epochs,
+                               default_downscale, default_epochs, expected_rate, fit_epochs, plan_text)
 
 
 def test_the_default_downscale_is_the_whole_number_nearest_500_px_unless_an_epoch_would_be_too_long():
@@ -42,24 +43,40 @@ def test_a_fit_without_epochs_trains_about_8_m_rays_in_whole_epochs():
     assert fit_epochs(0, 100 * 200 * 200) == 2 and fit_epochs(15, 100 * 200 * 200) == 15  # --epochs wins
 
 
-def test_budget_epochs_fill_the_budget_at_the_assumed_rate():
-    rate = ASSUMED_RAYS_PER_S["grid+background"]
-    assert budget_epochs(int(rate * 60), 20.0, "grid+background") == 20  # a minute an epoch: 20 of them
-    assert budget_epochs(int(rate * 60) + 1, 20.0, "grid+background") == 19
-    assert budget_epochs(10**9, 20.0, "grid") == 1  # never none: the budget then stops the one epoch
-    assert budget_epochs(int(rate * 60), 20.0, "a-plugin") == budget_epochs(int(rate * 60), 20.0, "nerf")
+def test_budget_epochs_fill_the_budget_at_the_rate_expected_on_these_cores():
+    rate, then = MEASURED_RATES["grid+background"]
+    assert budget_epochs(int(rate * 60), 20.0, "grid+background", then) == 20  # a minute an epoch: 20 of them
+    assert budget_epochs(int(rate * 60) + 1, 20.0, "grid+background", then) == 19
+    assert budget_epochs(int(rate * 60), 20.0, "grid+background", None) == 20  # CUDA: the rate as measured
+    assert budget_epochs(int(rate * 60), 20.0, "grid+background", then / 2) == 10  # cores half as fast: half
+    assert budget_epochs(10**9, 20.0, "grid", then) == 1  # never none: the budget then stops the one epoch
+    assert budget_epochs(int(rate * 60), 20.0, "a-plugin", 50.0) == budget_epochs(int(rate * 60), 20.0, "nerf", 50.0)
+
+
+def test_the_cores_speed_is_measured():
+    gflops = sgemm_gflops()
+    assert 0.5 < gflops < 1e5 and sgemm_gflops() == gflops  # once a process
+    rate, then = MEASURED_RATES["grid"]
+    assert expected_rate("grid", gflops) == pytest.approx(rate * gflops / then)
 
 
 def test_the_plan_names_images_rays_epochs_and_the_time_it_expects():
-    # The beer capture at downscale 3: 62 of 71 photos train, 240 x 426 each, with a background grid; two
-    # epochs take longer than the budget.
-    text = plan_text(62, 71, 240, 426, 2, 20.0, "grid+background")
+    # The beer capture at downscale 3: 62 of 71 photos train, 240 x 426 each, with a background grid, on cores
+    # half as fast as those the rate was measured on; two epochs take longer than the budget.
     rays = 62 * 240 * 426
+    measured, then = MEASURED_RATES["grid+background"]
+    rate = measured / 2
+    text = plan_text(62, 71, 240, 426, 2, 20.0, "grid+background", then / 2)
     assert text.startswith(f"plan: 62 training images of 71 at 240x426 px, {rays / 1e6:.2f} M rays per epoch, "
-                           "2 epochs: about 47 min of training at an assumed 4.5k rays/s (grid+background)")
-    assert text.endswith(f"the 20-minute budget stops it first, at about {1200 * 4500 / rays:.2g} epochs")
-    assert plan_text(10, 12, 48, 48, 6, 0.0, "grid").endswith("about 13 s of training at an assumed 11k rays/s (grid)")
-    assert plan_text(10, 12, 48, 48, 6, 20.0, "grid").endswith("within the 20-minute budget")
+                           f"2 epochs: about {2 * rays / rate / 60:.0f} min of training at an expected "
+                           f"{rate / 1e3:.3g}k rays/s (these cores' sgemm {then / 2:.0f} GFLOP/s; grid+background "
+                           f"trained at {measured / 1e3:.3g}k where it ran at {then:g})")
+    assert text.endswith(f"the 20-minute budget stops it first, at about {1200 * rate / rays:.2g} epochs")
+    grid = MEASURED_RATES["grid"][0]
+    small = plan_text(10, 12, 48, 48, 6, 0.0, "grid", None)
+    assert small.endswith(f"about {6 * 10 * 48 * 48 / grid:.0f} s of training at an expected {grid / 1e3:.3g}k "
+                          "rays/s (grid, as on 2 CPU cores)")
+    assert plan_text(10, 12, 48, 48, 6, 20.0, "grid", 50.0).endswith("within the 20-minute budget")
 
 
 def write_scene(root, n: int, size: tuple[int, int]) -> None:
@@ -87,13 +104,13 @@ def test_fit_config_fills_in_the_schedule_from_the_posed_photos(tmp_path):
     n_train, _, width, height = training_size(tmp_path / "scene", 4)
     rays = n_train * width * height
     assert auto.downscale == 4 and n_train == 14 and width == 250
-    assert auto.fit.epochs == min(default_epochs(rays),
-                                  int(RUN_BUDGET_MINUTES * 60 * ASSUMED_RAYS_PER_S["grid+background"] // rays)) == 8
+    rate = expected_rate("grid+background", sgemm_gflops())  # these cores' (measured once a process)
+    assert auto.fit.epochs == min(default_epochs(rays), max(1, int(RUN_BUDGET_MINUTES * 60 * rate // rays)))
     assert cfg.fit.epochs == 0  # the requested config is left as it was (0: sized to the dataset)
     assert fit_config(options(tmp_path, cfg, res=300, auto_epochs=True)).downscale == 4  # at most 300 px
     short = replace(cfg, fit=replace(cfg.fit, budget_minutes=5.0))
-    assert fit_config(options(tmp_path, short, auto_downscale=True, auto_epochs=True)).fit.epochs == int(
-        5 * 60 * ASSUMED_RAYS_PER_S["grid+background"] // rays)  # the budget's, fewer than the 20 minutes' 8
+    assert fit_config(options(tmp_path, short, auto_downscale=True, auto_epochs=True)).fit.epochs == max(
+        1, int(5 * 60 * rate // rays))  # the budget's
     full = fit_config(options(tmp_path, cfg))  # 14 x 1000 x 750 rays: one epoch holds 8 M
     assert full.fit.epochs == 1 and full.downscale == 1
     asked = replace(cfg, fit=replace(cfg.fit, epochs=7))

@@ -1,6 +1,7 @@
 """A walk with a gap: the beer walk without frames 0031-0034 (one 43-degree turn between 0030 and 0035),
 at 360x640. The sequential pass alone splits it (0000-0030 and 0035-0070: 36 of 67 placed, and the run
-stops); bridging places every photo without a fold. A few minutes on 2 cores."""
+stops); bridging places every photo without a fold, and the loops the walk makes (it goes round 1.6 times)
+are closed. A few minutes on 2 cores."""
 
 import numpy as np
 import pytest
@@ -21,6 +22,9 @@ def test_walk_with_a_gap_is_bridged(tmp_path):
     assert r.matcher == "sequential" and r.names == tuple(names)  # every photo placed, in one model
     stages = [s for s, _ in r.stage_seconds]
     assert "bridge" in stages and "remap" in stages and "exhaustive" not in stages
+    assert "loops" in stages and "loop map" in stages  # the walk comes round again: its loops are closed
+    matched, kept, closed = r.loops
+    assert closed and 0.5 * matched < kept <= matched
     (gap,) = r.gaps
     assert gap[:2] == ("0030.jpg", "0035.jpg") and gap[2] is not None and gap[3] >= 3
     model = colmap_model.load_sparse_model(tmp_path / "scene" / "sparse" / "0")
@@ -31,3 +35,4 @@ def test_walk_with_a_gap_is_bridged(tmp_path):
     assert r.folds() == []
     summary = format_summary(r)
     assert "0030.jpg -> 0035.jpg bridged" in summary and "warning" not in summary
+    assert f"loops:          {kept} of {matched} pairs between the walk's passes agree with its poses" in summary

@@ -271,3 +271,14 @@ def test_sequence_evidence_tells_a_walk_from_photos_that_all_overlap():
     sparse = {k: v for k, v in room.items() if rng.random() < 0.3}
     assert not matching.is_sequence(*matching.sequence_evidence(n, sparse, 15, 10))
     assert matching.sequence_evidence(1, {}, 15, 10) == (0.0, 0.0)
+
+
+def test_summary_says_what_closing_the_loops_did():
+    from dataclasses import replace
+
+    walk = _result([9.0] * 23, fraction=1.0)
+    assert "loops:" not in format_summary(walk)  # none sought
+    assert "loops:" not in format_summary(replace(walk, loops=(0, 0, False)))  # the walk never came back
+    assert "loops:          56 of 61 pairs between the walk's passes agree with its poses: mapped again with them" in (
+        format_summary(replace(walk, loops=(61, 56, True))))
+    assert "the walk's first mapping is kept" in format_summary(replace(walk, loops=(61, 56, False)))
