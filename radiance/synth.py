@@ -18,7 +18,8 @@ Output folder layout (dataset.py reads exactly this):
 The same arguments give byte-identical files: the rig's numpy RNG and each view's Mitsuba sampler seed
 derive from ``seed``; only the colour EXRs may differ, by 1 ulp in a few pixels, as Dr.Jit's two threads
 sum a pixel's samples in the order they are scheduled (under load 7 of 150 renders of the same views; none
-of 150 on one thread, which costs 58% more time at 256 spp, so synth keeps both). Everything is written to a temporary sibling folder renamed into place at the end.
+of 150 on one thread, which costs 58% more time at 256 spp, so synth keeps both). Everything is written to
+a temporary sibling folder renamed into place at the end.
 """
 
 from __future__ import annotations
