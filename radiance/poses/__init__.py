@@ -3,10 +3,10 @@ posed dataset folder; ``load_sparse_model`` reads a COLMAP model without pycolma
 
 Modules: sfm (run_poses), options (PosesOptions), stage_chain (the COLMAP stages in order, bridged or
 exhaustive where needed), photos (photo intake), video (a video's sharpest frames as photos), matching
-(sequential or exhaustive), bridge (bridging a walk's gaps), loops (closing a walk's loops), colmap_stages
-(the pycolmap calls, in a child process) and stage_runner (starting them), cache (reusing finished stages),
-scene_folder (what SCENE may hold), dataset_files (writing it), summary, model (reading a COLMAP model, pose
-math), alignment (scoring poses against ground truth).
+(sequential or exhaustive), bridge (bridging a walk's gaps), loops (closing a walk's loops, matching across
+its gaps under its poses), colmap_stages (the pycolmap calls, in a child process) and stage_runner (starting
+them), cache (reusing finished stages), scene_folder (what SCENE may hold), dataset_files (writing it),
+summary, model (reading a COLMAP model, pose math), alignment (scoring poses against ground truth).
 """
 
 from radiance.poses.alignment import align_and_score, pose_errors

@@ -176,20 +176,75 @@ def bridge(a: dict) -> dict:
 
 
 def loops(a: dict) -> dict:
-    """Match a mapped walk's loop pairs (``radiance.poses.loops``) in a copy of the database.
+    """Match a mapped walk's loop pairs and the pairs across its gaps (``radiance.poses.loops``) in a copy
+    of the database.
 
-    a: database, names, pairs (positions in names), rotations (photo position -> cam_from_world, nested
-    lists, in the mapping's frame), min_inliers, out_database. The pairs whose two-view rotation those poses
-    do not vouch for are deleted from the copy. Returns the pair counts."""
+    a: database, names, model (the mapping's largest model folder), pairs and seam_pairs (positions in
+    names), min_inliers, out_database. Loop pairs are matched as any pair; pairs across a gap under the
+    epipolar geometry of the model's poses. The pairs whose two-view rotation the poses do not vouch for
+    are deleted from the copy. Returns the pair counts."""
     names = a["names"]
     copy_database(a["database"], a["out_database"])
-    pairs = [tuple(p) for p in a["pairs"]]
-    rotations = {int(i): np.asarray(r) for i, r in a["rotations"].items()}
+    rotations, translations, cameras = model_poses(a["model"], names)
     ids = image_ids(a["out_database"])
-    found = match_pairs(a["out_database"], names, pairs, ids, "loop_pairs.txt", a["num_threads"])
+    pairs, seam_pairs = [tuple(p) for p in a["pairs"]], [tuple(p) for p in a["seam_pairs"]]
+    found = match_pairs(a["out_database"], names, pairs, ids, "loop_pairs.txt", a["num_threads"]) if pairs else {}
+    across = match_under_poses(a["out_database"], names, seam_pairs, ids, rotations, translations, cameras)
     keep = closing.agreeing_pairs(rotations, found, a["min_inliers"])
-    forget_pairs(a["out_database"], [(names[i], names[j]) for i, j in found if (i, j) not in keep], ids)
-    return {"matched": len(pairs), "kept": len(keep)}
+    keep_across = closing.agreeing_pairs(rotations, across, a["min_inliers"])
+    forget_pairs(a["out_database"], [(names[i], names[j]) for i, j in [*found, *across]
+                                     if (i, j) not in keep | keep_across], ids)
+    return {"matched": len(pairs), "kept": len(keep), "seam_matched": len(seam_pairs), "seam_kept": len(keep_across)}
+
+
+def model_poses(model_dir: str, names: list[str]) -> tuple[dict, dict, dict]:
+    """Photo (position in ``names``) -> (3, 3) cam_from_world rotation, -> (3,) translation, -> its
+    pycolmap Camera, for the photos the model in ``model_dir`` places."""
+    import pycolmap
+
+    index = {name: i for i, name in enumerate(names)}
+    rec = pycolmap.Reconstruction(model_dir)
+    rotations, translations, cameras = {}, {}, {}
+    for im in rec.images.values():
+        if im.has_pose and im.name in index:
+            pose = im.cam_from_world()
+            rotations[index[im.name]] = np.asarray(pose.rotation.matrix())
+            translations[index[im.name]] = np.asarray(pose.translation)
+            cameras[index[im.name]] = rec.cameras[im.camera_id]
+    return rotations, translations, cameras
+
+
+def match_under_poses(database: str, names: list[str], pairs: list[tuple[int, int]], ids: dict[str, int],
+                      rotations: dict, translations: dict, cameras: dict) -> dict:
+    """Match ``pairs`` along the epipolar lines their poses give (``loops.epipolar_matches``), verify each
+    (an essential matrix, with its relative pose) and write both into the database in place of what it
+    held; (i, j) -> (inliers, cam_j_from_cam_i or None)."""
+    import pycolmap
+
+    options = pycolmap.TwoViewGeometryOptions()
+    options.compute_relative_pose = True
+    db = pycolmap.Database.open(database)
+    out = {}
+    try:
+        for i, j in pairs:
+            a, b = ids[names[i]], ids[names[j]]
+            k_i, k_j = (np.asarray(db.read_keypoints(x)[:, :2], np.float64) for x in (a, b))
+            d_i, d_j = (np.asarray(db.read_descriptors(x).data, np.float32) for x in (a, b))
+            e = closing.essential(rotations[i], translations[i], rotations[j], translations[j])
+            px = closing.SEAM_EPIPOLAR_PX / cameras[i].mean_focal_length()
+            matches = closing.epipolar_matches(np.asarray(cameras[i].cam_from_img(k_i)), d_i,
+                                               np.asarray(cameras[j].cam_from_img(k_j)), d_j, e, px)
+            geometry = pycolmap.estimate_calibrated_two_view_geometry(cameras[i], k_i, cameras[j], k_j, matches,
+                                                                     options)
+            db.delete_matches(a, b)
+            db.delete_two_view_geometry(a, b)
+            db.write_matches(a, b, matches)
+            db.write_two_view_geometry(a, b, geometry)
+            rel = geometry.cam2_from_cam1
+            out[(i, j)] = (len(geometry.inlier_matches), None if rel is None else np.asarray(rel.rotation.matrix()))
+    finally:
+        db.close()
+    return out
 
 
 def match_pairs(database: str, names: list[str], pairs: list[tuple[int, int]], ids: dict[str, int], list_name: str,

@@ -4,10 +4,11 @@ Stages: video (a video in: its sharpest frames into SCENE/frames, ``video``); re
 orientation applied in a working copy, unreadable files skipped by name: ``photos``); features (SIFT), match
 (a walk with its neighbours, an unordered set exhaustively: ``matching``), map, bridge and remap (a walk the
 sequential pass split or folded at a gap: ``bridge``), exhaustive (the last resort), loops and loop map (a
-walk that passes the same views again: ``loops``) and undistort, each in a child process (``colmap_stages``,
-started by ``stage_runner``, in the order of ``stage_chain``); write (images_{2,4,8}, poses_bounds.npy,
-transforms.json: ``dataset_files``). A stage is reused when nothing it depends on changed (``cache``);
-``scene_folder`` keeps every write inside SCENE's own entries, and refuses before any work where it cannot.
+walk that passes the same views again, or was bridged: ``loops``) and undistort, each in a child process
+(``colmap_stages``, started by ``stage_runner``, in the order of ``stage_chain``); write (images_{2,4,8},
+poses_bounds.npy, transforms.json: ``dataset_files``). A stage is reused when nothing it depends on changed
+(``cache``); ``scene_folder`` keeps every write inside SCENE's own entries, and refuses before any work where
+it cannot.
 
 Bad photos. Fewer than 5 photos, an empty or missing folder, or an output it may not write fail before any
 work. Photos that do not register are named and left out of images/ and of every pose file. When fewer
@@ -28,6 +29,7 @@ from radiance.files import os_error
 from radiance.poses import matching
 from radiance.poses.cache import StageCache, fingerprint
 from radiance.poses.dataset_files import install_model, write_outputs
+from radiance.poses.loops import LoopCounts
 from radiance.poses.model import consecutive_rotation_jumps, llff_poses_bounds, load_sparse_model
 from radiance.poses.photos import MIN_PHOTOS, Photo, check_sizes, list_photo_files, read_photos, stage_inputs
 from radiance.poses.progress import say
@@ -63,9 +65,8 @@ class PosesResult:
     # each gap the sequential pass left (photo, next placed photo, turn in degrees the pairs matched across
     # it support or None, how many agree); see radiance.poses.bridge
     gaps: tuple[tuple[str, str, float | None, int], ...] = ()
-    # the walk's loop pairs (matched, kept: their rotation agrees with the poses, whether the mapping with
-    # them was kept), None when none were sought; see radiance.poses.loops
-    loops: tuple[int, int, bool] | None = None
+    # what closing the walk's loops did, None when nothing was sought; see radiance.poses.loops
+    loops: LoopCounts | None = None
 
     @property
     def is_sequence(self) -> bool:
@@ -181,7 +182,7 @@ def _pose(photos_dir: Path, scene: Path, intake: _Intake, opts: PosesOptions, ti
                        tuple(times), intake.in_place, float(matched.get("sequence_fraction", 0.0)),
                        tuple(mapped.get("dropped", ())), float(matched.get("neighbour_fraction", 0.0)),
                        gaps=tuple((a, b, t, k) for a, b, t, k in mapped.get("seams", ())),
-                       loops=tuple(mapped["loops"]) if "loops" in mapped else None)
+                       loops=LoopCounts(*mapped["loops"]) if "loops" in mapped else None)
 
 
 def _check_registered(photos_dir: Path, names: list[str], registered: list[str], log: Path) -> None:

@@ -2,7 +2,8 @@
 features -> match -> map, then, when a walk's sequential pass left photos out, split the model or broke
 the chain of neighbouring matches: bridge -> remap (``radiance.poses.bridge``), and only when that still
 places too few: exhaustive -> exhaustive map, the last resort (minutes more for a few dozen photos).
-A walk placed well enough then has its loops closed: loops -> loop map (``radiance.poses.loops``).
+A walk placed well enough then has its loops closed and its bridged gaps matched across under its poses:
+loops -> loop map (``radiance.poses.loops``).
 
 Bridging, loop closing and the last resort work on copies of the database (bridged.db, closed.db,
 exhaustive.db), so the match stage's record keeps describing database.db. The result kept is the mapping that
@@ -157,38 +158,43 @@ def _bridged(common: dict, work: Path, cache: StageCache, opts: PosesOptions, ti
 
 def _closed(common: dict, work: Path, cache: StageCache, opts: PosesOptions, times: list, key: str,
             mapped: dict) -> tuple[str, dict]:
-    """Close the mapped walk's loops and map again (``radiance.poses.loops``); (fingerprint, the mapping
-    kept: the new one unless it places fewer photos, with "loops": pairs matched, pairs kept, whether the
-    new mapping was kept). A walk that never comes back to a view it saw keeps its mapping as it is."""
+    """Close the mapped walk's loops, match across its bridged gaps under its poses, and map again
+    (``radiance.poses.loops``); (fingerprint, the mapping kept: the new one unless it places fewer photos,
+    with "loops": loops.LoopCounts). A walk that never comes back to a view it saw and has no gap keeps its
+    mapping as it is."""
     names = common["names"]
     index = {name: i for i, name in enumerate(names)}
-    poses = {index[name]: pose for name, pose in image_poses(mapped["models"][0]["dir"]).items() if name in index}
-    rotations = {i: r for i, (r, _) in poses.items()}
-    pairs = loops.loop_pairs(rotations, {i: c for i, (_, c) in poses.items()}, 2 * opts.overlap)
-    if not pairs:
+    model = mapped["models"][0]["dir"]
+    poses = {index[name]: pose for name, pose in image_poses(model).items() if name in index}
+    pairs = loops.loop_pairs({i: r for i, (r, _) in poses.items()}, {i: c for i, (_, c) in poses.items()},
+                             2 * opts.overlap)
+    seams = [(index[a], index[b]) for a, b, turn, _ in mapped.get("seams", ()) if turn is not None]
+    seam_pairs = [p for p in loops.seam_pairs(seams, set(poses)) if p not in set(pairs)]
+    if not pairs and not seam_pairs:
         return key, mapped
-    key = fingerprint(key, "loops", loops.LOOP_VIEW_DEG, loops.LOOP_REACH, loops.LOOP_PER_PHOTO, loops.LOOP_AGREE_DEG)
+    key = fingerprint(key, "loops", loops.LOOP_VIEW_DEG, loops.LOOP_REACH, loops.LOOP_PER_PHOTO, loops.LOOP_AGREE_DEG,
+                      loops.SEAM_REACH, loops.SEAM_EPIPOLAR_PX, loops.RATIO, loops.MAX_DESCRIPTOR_DIST)
     source = "bridged.db" if "seams" in mapped else "database.db"
     copies = [work / "closed.db", work / "loop_pairs.txt"]
 
     def closing() -> dict:
         remove(copies)
         with removed_on_failure(copies):
-            return run_stage("loops", {**common, "database": str(work / source), "pairs": pairs,
-                                       "rotations": {i: r.tolist() for i, r in rotations.items()},
-                                       "min_inliers": matching.MIN_INLIERS, "out_database": str(copies[0])},
-                             work, len(names))
+            return run_stage("loops", {**common, "database": str(work / source), "model": model, "pairs": pairs,
+                                       "seam_pairs": seam_pairs, "min_inliers": matching.MIN_INLIERS,
+                                       "out_database": str(copies[0])}, work, len(names))
 
     found = cached(cache, times, "loops", key, closing, copies[0].is_file(), invalidates=("loop map",))
-    if not found["kept"]:
-        return key, {**mapped, "loops": [found["matched"], 0, False]}
+    counts = [found["matched"], found["kept"], found["seam_matched"], found["seam_kept"]]
+    if not found["kept"] and not found["seam_kept"]:
+        return key, {**mapped, "loops": [*counts, False]}
     key = fingerprint(key, "loop map")
     again = cached(cache, times, "loop map", key,
                    lambda: _map(common, work, len(names), opts, copies[0].name, "sparse_closed"),
                    (work / "sparse_closed").is_dir())
     closed = placed(again) >= placed(mapped)
     return key, {**(again if closed else mapped), **{k: mapped[k] for k in ("seams",) if k in mapped},
-                 "loops": [found["matched"], found["kept"], closed]}
+                 "loops": [*counts, closed]}
 
 
 def _exhaustive(common: dict, work: Path, cache: StageCache, opts: PosesOptions, times: list, key: str,

@@ -36,12 +36,15 @@ def format_summary(r: PosesResult) -> str:
         lines.append(f"gap:            {a} -> {b} " + (f"bridged: {k} pairs matched across it agree on a "
                                                          f"{turn:.0f} deg turn" if turn is not None else
                                                          "not bridged: no matches across it agree"))
-    if r.loops is not None and r.loops[0]:
-        matched, kept, closed = r.loops
-        outcome = (": mapped again with them" if closed else
-                   ": mapped with them it placed fewer photos, so the walk's first mapping is kept" if kept else "")
-        lines.append(f"loops:          {kept} of {matched} pairs between the walk's passes agree with its poses"
-                     + outcome)
+    if r.loops is not None:
+        c = r.loops
+        found = ([f"{c.kept} of {c.matched} pairs between the walk's passes"] if c.matched else []) + (
+            [f"{c.seam_kept} of {c.seam_matched} pairs across its gaps (matched under their poses)"]
+            if c.seam_matched else [])
+        outcome = (": mapped again with them" if c.closed else
+                   ": mapped with them it placed fewer photos, so the walk's first mapping is kept"
+                   if c.kept or c.seam_kept else "")
+        lines.append(f"loops:          {' and '.join(found)} agree with its poses{outcome}")
     gaps = {(a, b): turn for a, b, turn, _ in r.gaps}
     for a, b, d in (r.folds() if r.is_sequence else []):  # unordered sets may turn anywhere
         why = (f"across a gap the matches put at {gaps[(a, b)]:.0f} deg" if gaps.get((a, b)) is not None

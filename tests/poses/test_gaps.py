@@ -23,8 +23,9 @@ def test_walk_with_a_gap_is_bridged(tmp_path):
     stages = [s for s, _ in r.stage_seconds]
     assert "bridge" in stages and "remap" in stages and "exhaustive" not in stages
     assert "loops" in stages and "loop map" in stages  # the walk comes round again: its loops are closed
-    matched, kept, closed = r.loops
-    assert closed and 0.5 * matched < kept <= matched
+    c = r.loops
+    assert c.closed and 0.5 * c.matched < c.kept <= c.matched
+    assert c.seam_matched == 9 and c.seam_kept >= 5  # the 3 photos each side of the gap, under their poses
     (gap,) = r.gaps
     assert gap[:2] == ("0030.jpg", "0035.jpg") and gap[2] is not None and gap[3] >= 3
     model = colmap_model.load_sparse_model(tmp_path / "scene" / "sparse" / "0")
@@ -35,4 +36,4 @@ def test_walk_with_a_gap_is_bridged(tmp_path):
     assert r.folds() == []
     summary = format_summary(r)
     assert "0030.jpg -> 0035.jpg bridged" in summary and "warning" not in summary
-    assert f"loops:          {kept} of {matched} pairs between the walk's passes agree with its poses" in summary
+    assert f"loops:          {c.kept} of {c.matched} pairs between the walk's passes and {c.seam_kept} of 9" in summary

@@ -55,3 +55,33 @@ def test_only_pairs_whose_rotation_agrees_with_the_poses_are_kept():
     found = {(1, 41): (80, true), (2, 42): (80, drifted), (3, 43): (80, flipped), (4, 44): (5, true),
              (5, 45): (80, None)}
     assert loops.agreeing_pairs(rotations, found, min_inliers=15) == {(1, 41), (2, 42)}
+
+
+def test_seam_pairs_join_the_photos_nearest_each_side_of_a_gap():
+    placed = set(range(10)) - {6}  # photo 6 not placed
+    assert loops.seam_pairs([(4, 7)], placed) == [(i, j) for i in (2, 3, 4) for j in (7, 8, 9)]
+    assert loops.seam_pairs([(1, 2)], {0, 1, 2}) == [(0, 2), (1, 2)]
+    assert loops.seam_pairs([], placed) == []
+
+
+def test_epipolar_matches_tell_repeated_features_apart_by_the_poses():
+    # 40 points seen by two cameras; each point's descriptor appears twice in the second photo: at the point's
+    # image and at a decoy far from its epipolar line (a repeated floor tile). Matching by descriptors alone
+    # cannot choose; the epipolar band leaves one candidate each.
+    rng = np.random.default_rng(0)
+    points = rng.uniform([-1, -1, 4], [1, 1, 6], (40, 3))
+    r_i, t_i = np.eye(3), np.zeros(3)
+    r_j, _ = pose(20.0)
+    r_j = r_j @ pose(0.0)[0].T  # 20 degrees about the vertical
+    t_j = np.array([-1.0, 0.0, 0.2])
+    x_i = points[:, :2] / points[:, 2:]
+    cam_j = points @ r_j.T + t_j
+    x_j = cam_j[:, :2] / cam_j[:, 2:]
+    desc = rng.normal(size=(40, 128))
+    decoys = x_j + rng.choice([-1, 1], (40, 2)) * 0.3  # off every epipolar line by far more than the band
+    xj_all, dj_all = np.r_[x_j, decoys], np.r_[desc + 0.01 * rng.normal(size=desc.shape), desc]
+    e = loops.essential(r_i, t_i, r_j, t_j)
+    m = loops.epipolar_matches(x_i, desc, xj_all, dj_all, e, max_dist=0.01)
+    assert len(m) >= 35 and all(j == i for i, j in m)  # the true images, never the decoys (index i + 40)
+    assert len(loops.epipolar_matches(x_i, desc, decoys, desc, e, max_dist=0.01)) <= 2  # decoys alone: ~none
+    assert loops.epipolar_matches(x_i[:0], desc[:0], x_j, desc, e, 0.01).shape == (0, 2)

@@ -276,9 +276,14 @@ def test_sequence_evidence_tells_a_walk_from_photos_that_all_overlap():
 def test_summary_says_what_closing_the_loops_did():
     from dataclasses import replace
 
+    from radiance.poses.loops import LoopCounts
+
     walk = _result([9.0] * 23, fraction=1.0)
     assert "loops:" not in format_summary(walk)  # none sought
-    assert "loops:" not in format_summary(replace(walk, loops=(0, 0, False)))  # the walk never came back
-    assert "loops:          56 of 61 pairs between the walk's passes agree with its poses: mapped again with them" in (
-        format_summary(replace(walk, loops=(61, 56, True))))
-    assert "the walk's first mapping is kept" in format_summary(replace(walk, loops=(61, 56, False)))
+    closed = format_summary(replace(walk, loops=LoopCounts(61, 56, 0, 0, True)))
+    assert ("loops:          56 of 61 pairs between the walk's passes agree with its poses: mapped again with "
+            "them") in closed
+    both = format_summary(replace(walk, loops=LoopCounts(61, 56, 9, 8, True)))
+    assert ("56 of 61 pairs between the walk's passes and 8 of 9 pairs across its gaps (matched under their poses) "
+            "agree with its poses: mapped again with them") in both
+    assert "the walk's first mapping is kept" in format_summary(replace(walk, loops=LoopCounts(61, 56, 0, 0, False)))
