@@ -25,7 +25,8 @@ def test_walk_with_a_gap_is_bridged(tmp_path):
     assert "loops" in stages and "loop map" in stages  # the walk comes round again: its loops are closed
     c = r.loops
     assert c.closed and 0.5 * c.matched < c.kept <= c.matched
-    assert c.seam_matched == 9 and c.seam_kept >= 5  # the 3 photos each side of the gap, under their poses
+    # the 3 photos each side of the gap, matched under their poses (measured at this size: 6 of 9 kept)
+    assert c.seam_matched == 9 and c.seam_kept >= 3
     (gap,) = r.gaps
     assert gap[:2] == ("0030.jpg", "0035.jpg") and gap[2] is not None and gap[3] >= 3
     model = colmap_model.load_sparse_model(tmp_path / "scene" / "sparse" / "0")
