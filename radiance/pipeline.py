@@ -217,17 +217,27 @@ def report_stage(o: RunOptions, poses: Stage, fit: Stage, render: Stage) -> Stag
                  (*poses.outputs, *fit.outputs, *render.outputs), (html, html.with_suffix(".md")))
 
 
-def build_stage(name: str, o: RunOptions, poses: Stage) -> tuple[Stage, RunConfig | None]:
+def build_stage(name: str, o: RunOptions, poses: Stage, state: State) -> tuple[Stage, RunConfig | None]:
     """The stage called ``name`` (and for the later ones, the fit's RunConfig). Built when its turn comes:
     the fit's config needs the posed images' size (``res``)."""
     if name == "poses":
         return poses, None
-    cfg = fit_config(o)
+    cfg = planned_epochs(fit_config(o), o, state.settings("fit"))
     fit = fit_stage(o, poses, cfg)
     if name == "fit":
         return fit, cfg
     render = render_stage(o, fit)
     return (render if name == "render" else report_stage(o, poses, fit, render)), cfg
+
+
+def planned_epochs(cfg: RunConfig, o: RunOptions, recorded) -> RunConfig:
+    """``cfg`` with the epochs the scene's fit was planned with (``recorded``: its settings in run_state.json)
+    when they came from the budget at the machine's measured speed (auto_epochs) and nothing else changed:
+    a rerun on busier or quieter cores keeps, resumes or skips the fit it made instead of planning another."""
+    before = without_epochs(recorded)
+    if not o.auto_epochs or before is None or before != without_epochs(as_settings(asdict(cfg))):
+        return cfg
+    return replace(cfg, fit=replace(cfg.fit, epochs=int(recorded["fit"]["epochs"])))
 
 
 def without_epochs(settings) -> dict | None:
@@ -331,7 +341,7 @@ def run_stages(o: RunOptions, poses: Stage) -> None:
     progress = Progress(len(STAGES), o.progress)
     try:
         for k, name in enumerate(STAGES, start=1):
-            stage, cfg = build_stage(name, o, poses)
+            stage, cfg = build_stage(name, o, poses, state)
             if name == "fit":
                 plan = fit_plan(stage, state, o, cfg)
             else:

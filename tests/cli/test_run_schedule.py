@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import subprocess
 import sys
-from dataclasses import replace
+from dataclasses import asdict, replace
 
 import numpy as np
 import pytest
@@ -16,7 +16,7 @@ from radiance import camera
 from radiance.cli import main
 from radiance.config import RunConfig
 from radiance.errors import InputError
-from radiance.pipeline import RunOptions, fit_config, run_pipeline
+from radiance.pipeline import RunOptions, as_settings, fit_config, planned_epochs, run_pipeline
 from radiance.poses import PosesOptions
 from radiance.data import training_size
 from radiance.cores import sgemm_gflops
@@ -115,6 +115,24 @@ def test_fit_config_fills_in_the_schedule_from_the_posed_photos(tmp_path):
     assert full.fit.epochs == 1 and full.downscale == 1
     asked = replace(cfg, fit=replace(cfg.fit, epochs=7))
     assert fit_config(options(tmp_path, asked)).fit.epochs == 7
+
+
+def test_a_rerun_keeps_the_epochs_its_scene_was_planned_with(tmp_path):
+    # the epochs the budget holds follow the cores' measured speed, which wanders: a rerun of the same scene
+    # must find its fit as it was planned, not plan another (and refit from scratch when fewer)
+    write_scene(tmp_path / "scene", 16, (1000, 750))
+    cfg = RunConfig.default()
+    cfg.fit.budget_minutes = RUN_BUDGET_MINUTES
+    auto = options(tmp_path, cfg, auto_downscale=True, auto_epochs=True)
+    now = fit_config(auto)
+    earlier = replace(now, fit=replace(now.fit, epochs=now.fit.epochs + 3))  # planned on quieter cores
+    recorded = as_settings(asdict(earlier))
+    assert planned_epochs(now, auto, recorded).fit.epochs == now.fit.epochs + 3
+    assert planned_epochs(now, auto, None) == now  # never ran
+    other = as_settings(asdict(replace(earlier, fit=replace(earlier.fit, lr_grid=0.05))))
+    assert planned_epochs(now, auto, other) == now  # another fit: planned afresh
+    asked = options(tmp_path, replace(cfg, fit=replace(cfg.fit, epochs=5)), auto_downscale=True)
+    assert planned_epochs(fit_config(asked), asked, recorded).fit.epochs == 5  # --epochs: the user's
 
 
 def test_run_refuses_an_out_in_the_photo_folder_before_writing_there(tmp_path, capsys):
