@@ -192,8 +192,8 @@ def loops(a: dict) -> dict:
     across = match_under_poses(a["out_database"], names, seam_pairs, ids, rotations, translations, cameras)
     keep = closing.agreeing_pairs(rotations, found, a["min_inliers"])
     keep_across = closing.agreeing_pairs(rotations, across, a["min_inliers"])
-    forget_pairs(a["out_database"], [(names[i], names[j]) for i, j in [*found, *across]
-                                     if (i, j) not in keep | keep_across], ids)
+    kept = keep | keep_across
+    forget_pairs(a["out_database"], [(names[i], names[j]) for i, j in [*found, *across] if (i, j) not in kept], ids)
     return {"matched": len(pairs), "kept": len(keep), "seam_matched": len(seam_pairs), "seam_kept": len(keep_across)}
 
 

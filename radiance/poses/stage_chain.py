@@ -169,7 +169,7 @@ def _closed(common: dict, work: Path, cache: StageCache, opts: PosesOptions, tim
     pairs = loops.loop_pairs({i: r for i, (r, _) in poses.items()}, {i: c for i, (_, c) in poses.items()},
                              2 * opts.overlap)
     seams = [(index[a], index[b]) for a, b, turn, _ in mapped.get("seams", ()) if turn is not None]
-    seam_pairs = [p for p in loops.seam_pairs(seams, set(poses)) if p not in set(pairs)]
+    seam_pairs = sorted(set(loops.seam_pairs(seams, set(poses))) - set(pairs))
     if not pairs and not seam_pairs:
         return key, mapped
     key = fingerprint(key, "loops", loops.LOOP_VIEW_DEG, loops.LOOP_REACH, loops.LOOP_PER_PHOTO, loops.LOOP_AGREE_DEG,
