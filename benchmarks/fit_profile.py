@@ -1,7 +1,9 @@
 """Where a training step's time goes, on a fitted run's checkpoint (steady state).
 
 Prints seconds per step, density and colour samples per ray, the occupied fraction, the most expensive
-kernels (Dr.Jit's kernel history) and how many colour samples each weight threshold would keep.
+kernels (Dr.Jit's kernel history), where a step's time goes (the same steps again, each phase waited for:
+the march, recording the cells a batch touches, the rest of the forward pass, the backward pass, the
+optimizer) and how many colour samples each weight threshold would keep.
 
     .venv/bin/python benchmarks/fit_profile.py out/bench/fit_speed [--batch-rays 4096] [--steps 4]
 """
@@ -67,6 +69,11 @@ def main() -> None:
           f"{100 * host / (1e3 * per_step):.0f}% of the step; largest kernels:")
     for k in sorted(history, key=lambda k: -k.get("execution_time", 0.0))[:6]:
         print(f"  {k.get('execution_time', 0.0):7.1f} ms  {k.get('size')} lanes  {k.get('operation_count')} ops")
+    phases = PhaseClock(dr, run.model)
+    for i in range(2 + args.steps, 2 + 2 * args.steps):
+        phases.step(lambda: step(i))
+    phases.stop()
+    print(phases.report(args.steps))
     print_thresholds(field, rays, n)
 
 
@@ -101,6 +108,73 @@ class BlasClock:
     def stop(self) -> None:
         for name, method in self.saved.items():
             setattr(self.cls, name, method)
+
+
+class PhaseClock:
+    """Times a step's phases, waiting for Dr.Jit's kernels at each boundary (so the step runs a little
+    slower than unwatched): the march and the cell records (field.grid's march functions and
+    field.cells.TouchedCells.record, wrapped), the rest of the forward pass (to the model's total loss), the
+    backward pass, the optimizer's step."""
+
+    def __init__(self, dr, model):
+        import radiance.field.grid as grid
+        from radiance.field.cells import TouchedCells
+        from radiance.train.optim import SparseAdam
+
+        self.dr, self.model, self.seconds = dr, model, {}
+        self.saved = [(grid, "march", grid.march), (grid, "march_unbounded", grid.march_unbounded),
+                      (TouchedCells, "record", TouchedCells.record), (SparseAdam, "step", SparseAdam.step)]
+        names = {"march": "march", "march_unbounded": "march", "record": "cell records", "step": "optimizer"}
+        for owner, name, method in self.saved:
+            setattr(owner, name, self.timed(method, names[name]))
+        self.total_loss = model.total_loss
+        model.total_loss = self.timed(self.total_loss, "loss")
+
+    def timed(self, method, phase: str):
+        clock = self
+
+        def wrapper(*args, **kwargs):
+            if phase == "optimizer":  # the backward pass's gradients, evaluated before the optimizer's clock
+                opt = args[0]
+                clock.dr.eval([clock.dr.grad(t.values) for t in opt.touched.by_key.values()],
+                              [clock.dr.grad(entry[0]) for entry in opt.state.values()])
+            clock.wait()
+            t0 = time.perf_counter()
+            result = method(*args, **kwargs)
+            clock.dr.eval(result)
+            clock.wait()
+            now = time.perf_counter()
+            clock.seconds[phase] = clock.seconds.get(phase, 0.0) + now - t0
+            if phase == "loss":  # the forward pass ends with the loss
+                clock.forward_end = now
+            elif phase == "optimizer":  # the backward pass ends where the optimizer starts
+                clock.backward_end = t0
+            return result
+
+        return wrapper
+
+    def wait(self) -> None:
+        self.dr.sync_thread()
+
+    def step(self, run) -> None:
+        self.wait()
+        t0 = time.perf_counter()
+        run()
+        self.seconds["step"] = self.seconds.get("step", 0.0) + time.perf_counter() - t0
+        self.seconds["forward"] = self.seconds.get("forward", 0.0) + self.forward_end - t0
+        self.seconds["backward"] = self.seconds.get("backward", 0.0) + self.backward_end - self.forward_end
+
+    def stop(self) -> None:
+        for owner, name, method in self.saved:
+            setattr(owner, name, method)
+        self.model.total_loss = self.total_loss
+
+    def report(self, steps: int) -> str:
+        ms = {k: 1e3 * v / steps for k, v in self.seconds.items()}
+        rest = ms["forward"] - ms.get("march", 0.0) - ms.get("cell records", 0.0)
+        return (f"phases, each waited for ({ms['step']:.0f} ms/step): march {ms.get('march', 0.0):.0f} ms, "
+                f"cell records {ms.get('cell records', 0.0):.0f} ms, rest of the forward pass {rest:.0f} ms, "
+                f"backward {ms['backward']:.0f} ms, optimizer {ms['optimizer']:.0f} ms")
 
 
 def print_thresholds(field, rays, n: int) -> None:

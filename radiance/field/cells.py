@@ -120,13 +120,22 @@ class TouchedCells:
     def lookup(self, key: str, grid: mi.Float, channels: int, c: Corners) -> list[mi.Float]:
         """Trilinear lookups (as ``blend``) of parameter ``key``'s flat grid, differentiable through the
         touched cells' values only, recorded under ``key`` (one lookup per key and step)."""
+        local, values = self.record(key, grid, channels, c)
+        # Expand: each thread adds into its own copy of the (small) values, then the copies are summed
+        return blend(values, channels, local, mode=dr.ReduceMode.Expand)
+
+    def record(self, key: str, grid: mi.Float, channels: int, c: Corners) -> tuple[Corners, mi.Float]:
+        """Record the distinct cells under corners ``c`` of ``key``'s flat grid: returns the corners
+        renumbered into the touched cells' slots and those cells' values (gradients on)."""
         if key in self.by_key:
             raise RuntimeError(f"{key} was looked up twice in one step; look it up once, at all points")
         cells = dr.width(grid) // channels
         owner = self.owners.get(cells)
         if owner is None:
             owner = self.owners[cells] = dr.zeros(mi.UInt32, cells)
-        flat = _concat(c.index)
+        # each sample's corners one after another: the winning lanes, hence the slots, follow the rays, so a
+        # ray's cells lie close together in the touched values and its gradients' adds hit the cache
+        flat = _interleave(c.index)
         lane = dr.arange(mi.UInt32, dr.width(flat))
         dr.scatter(owner, lane, flat)  # the writes to a cell race; one lane wins
         dr.eval(owner)
@@ -149,15 +158,14 @@ class TouchedCells:
         dr.eval(cells_all, values)
         dr.enable_grad(values)
         self.by_key[key] = Touched(cells_all, count, channels, values)
-        # Expand: each thread adds into its own copy of the (small) values, then the copies are summed
-        return blend(values, channels, local, mode=dr.ReduceMode.Expand)
+        return local, values
 
 
-def _concat(arrays: list[mi.UInt32]) -> mi.UInt32:
-    """The arrays one after another (equal widths)."""
-    n = dr.width(arrays[0])
-    out = dr.empty(mi.UInt32, n * len(arrays))
-    base = dr.arange(mi.UInt32, n)
-    for k, a in enumerate(arrays):
-        dr.scatter(out, a, base + dr.opaque(mi.UInt32, k * n))  # opaque: the width changes every step
+def _interleave(arrays: list[mi.UInt32]) -> mi.UInt32:
+    """The arrays' elements interleaved (equal widths): a[0][0], a[1][0], ..., a[0][1], a[1][1], ..."""
+    n, k = dr.width(arrays[0]), len(arrays)
+    out = dr.empty(mi.UInt32, n * k)
+    base = dr.arange(mi.UInt32, n) * k
+    for j, a in enumerate(arrays):
+        dr.scatter(out, a, base + j)
     return out
