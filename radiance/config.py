@@ -81,6 +81,9 @@ class FitConfig:
     """Optimisation schedule. Epoch = one shuffled pass over every training ray. Flags' help describes
     epochs, batch_rays, the loss weights, background, seed, budget_minutes, eval_every and exposure.
 
+    lr_grid: Adam's rate for the grids. 0.4: one epoch of 4096-ray steps on a 200-px object reached 32.5 dB
+        (0.1: 30.3, 0.8: 32.2); a sharper density culls more empty space, so its steps are faster too.
+    lr_background: the same for the background's grids (outer, detail): at 0.4 beer ended 0.5 dB lower.
     upsample_epochs: epochs (fractions allowed) after which the grid doubles, until grid_res.
     step_ratio: ray-march step in voxels of the current grid.
     weight_threshold: samples whose compositing weight is below this are not coloured (no feature lookup).
@@ -97,7 +100,8 @@ class FitConfig:
     epochs: int = setting(0, "epochs to train (on --resume: the new total)", parse=positive_int, on_resume=True,
                           default_text=f"sized to the dataset: {EPOCHS_RULE}")
     batch_rays: int = setting(4096, "rays per step", parse=positive_int)
-    lr_grid: float = internal(0.1)
+    lr_grid: float = internal(0.4)
+    lr_background: float = internal(0.1)
     lr_mlp: float = internal(1e-3)
     lr_decay: float = internal(0.1)
     tv_weight: float = setting(0.0, "total-variation weight on the density grid (sparse captures)", name="--tv",

@@ -20,25 +20,25 @@ from __future__ import annotations
 
 import math
 
-# 100 x 200 x 200 rays of `table`: 33.5 dB after two epochs (8 M rays) in 13 min on 2 slow cores, 31.6 after one
+# 100 x 200 x 200 rays of `table`: 34.6 dB after two epochs (8 M rays) in 3.8 min on 2 cores, 32.7 after one
 DEFAULT_TRAINING_RAYS = 8_000_000
 MAX_DEFAULT_EPOCHS = 20  # the course's last milestone epoch; small datasets take it
 EPOCHS_RULE = f"the epochs nearest {DEFAULT_TRAINING_RAYS / 1e6:g} M training rays, 1 to {MAX_DEFAULT_EPOCHS}"
 DEFAULT_LONG_SIDE_PX = 500  # LLFF trains its forward-facing scenes at 504 x 378 (downscale 8 of 4032 x 3024)
 RUN_BUDGET_MINUTES = 20.0
-# beer at downscale 8 (0.86 M rays an epoch, 9 by default): 28.58 dB held out after 9 epochs, 17 min of
-# training on 2 cores (2026-12-17); at its 500-px downscale of 3 an epoch is 6.2 M rays: 10-21 min at the
-# 5.0-10.0k rays/s it ran at (computed, not run)
+# beer at downscale 8 (0.86 M rays an epoch, 9 by default): 31.12 dB held out after 9 epochs, 10.8 min of
+# training on 2 cores (2026-12-18); at its 500-px downscale of 3 an epoch is 6.2 M rays: 9 min at the
+# 12k rays/s it ran at (computed, not run)
 RUN_EPOCH_RAYS = 1_000_000
 # (training rays per second, the cores' sgemm GFLOP/s (radiance.cores) as the fit started) by what is fitted,
-# measured on 2 cores over whole fits on 2026-12-18: "grid" a bounded grid (the 200-px table,
-# benchmarks/fit_speed.py --epochs 1: 4 M rays in 181.1 s, sgemm 120 before and 84 after: 102),
-# "grid+background" a grid with its background grid and colour detail grid, as photos are fitted (beer's
-# `radiance run`: 9 epochs of 0.86 M rays at 88x158 px in 848.5 s, sgemm 142), "nerf" the MLP NeRF at the
-# paper's settings (benchmarks/nerf_speed.py: 5.50 s per 1024-ray step, sgemm 102). The cores' speed wanders
-# (sgemm 84-142 within an hour on 2026-12-18): the plan's time is good to tens of percent. A kind not listed
-# is expected to be as slow as the slowest listed.
-MEASURED_RATES = {"grid": (22.1e3, 102.0), "grid+background": (9.1e3, 142.0), "nerf": (186.0, 102.0)}
+# measured on 2 cores over whole fits on 2026-12-18: "grid" a bounded grid (the 200-px table of
+# benchmarks/peers.py, its 2 default epochs: 8 M rays in 228.3 s, sgemm 129), "grid+background" a grid with
+# its background grid and colour detail grid, as photos are fitted (beer at downscale 8: 9 epochs of 0.86 M
+# rays at 88x158 px in 648.4 s, sgemm 106), "nerf" the MLP NeRF at the paper's settings
+# (benchmarks/nerf_speed.py: 5.50 s per 1024-ray step, sgemm 102). The cores' speed wanders (sgemm 84-154
+# within a day on 2026-12-18): the plan's time is good to tens of percent. A kind not listed is expected to
+# be as slow as the slowest listed.
+MEASURED_RATES = {"grid": (35.0e3, 129.0), "grid+background": (12.0e3, 106.0), "nerf": (186.0, 102.0)}
 
 
 def measured_rate(kind: str) -> tuple[float, float]:

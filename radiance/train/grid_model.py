@@ -227,9 +227,11 @@ class GridModel:
         return self.cfg.fit.lr_mlp
 
     def learning_rates(self, progress: float) -> dict[str, float]:
-        """cfg.fit.lr_grid for the grids and lr_mlp for the decoder, both decayed (decay_scale)."""
-        scale = decay_scale(self.cfg.fit, progress)
-        rates = {key: self.cfg.fit.lr_grid * scale for key in self.field.grid_keys}
+        """cfg.fit.lr_grid for the box's grids, lr_background for the background's and lr_mlp for the
+        decoder, all decayed (decay_scale)."""
+        fc, scale = self.cfg.fit, decay_scale(self.cfg.fit, progress)
+        rates = {key: (fc.lr_background if key.startswith("outer_") else fc.lr_grid) * scale
+                 for key in self.field.grid_keys}
         rates[MLP_KEY] = self.base_lr * scale
         return rates
 
