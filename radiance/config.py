@@ -214,8 +214,8 @@ class RunConfig:
                              nerf=NerfConfig(pos_freqs=6, dir_freqs=2, layers=3, width=64, skip=1, dir_width=32,
                                              coarse_samples=32, fine_samples=32, lr=5e-3))
         return RunConfig(field=FieldConfig(grid_res=32, grid_res_start=16, features=6, hidden=32, alpha_init=2e-2),
-                         fit=FitConfig(epochs=6, batch_rays=512, upsample_epochs=(2.0,), occupancy_start=2.0,
-                                       occupancy_every=4, weight_threshold=1e-4),
+                         fit=FitConfig(epochs=6, batch_rays=512, lr_grid=0.1, upsample_epochs=(2.0,),
+                                       occupancy_start=2.0, occupancy_every=4, weight_threshold=1e-4),
                          render=RenderConfig(chunk_rays=8192, orbit_frames=8))
 
     def to_json(self) -> str:
