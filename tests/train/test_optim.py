@@ -97,15 +97,17 @@ def tiny_grid(outer_res: int = 0):
 
 def test_learning_rates_decay_per_parameter_and_extras_take_ten_times_the_base():
     model = tiny_grid(outer_res=4)
-    opt = make_optimizer(model, model.field.initial_params(), "learned")
     fc = model.cfg.fit
+    defaults = RunConfig.default().fit  # two different rates (the tiny preset's box grids take 0.1 too)
+    fc.lr_grid, fc.lr_background = defaults.lr_grid, defaults.lr_background
+    assert fc.lr_grid != fc.lr_background
+    opt = make_optimizer(model, model.field.initial_params(), "learned")
     set_learning_rates(opt, model, 0.5)
     scale = fc.lr_decay ** 0.5
     for key in ("density", "features"):
         assert opt.learning_rate(key) == pytest.approx(fc.lr_grid * scale)
     for key in ("outer_density", "outer_features"):  # the background's grids have their own rate
         assert opt.learning_rate(key) == pytest.approx(fc.lr_background * scale)
-    assert fc.lr_background != fc.lr_grid
     assert opt.learning_rate(MLP_KEY) == pytest.approx(fc.lr_mlp * scale)
     assert opt.learning_rate("background") == pytest.approx(10 * fc.lr_mlp * scale)
     set_learning_rates(opt, model, 3.0)  # past the end: the final rate
