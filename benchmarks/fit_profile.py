@@ -144,11 +144,12 @@ class PhaseClock:
             clock.dr.eval(result)
             clock.wait()
             now = time.perf_counter()
-            clock.seconds[phase] = clock.seconds.get(phase, 0.0) + now - t0
             if phase == "loss":  # the forward pass ends with the loss
                 clock.forward_end = now
-            elif phase == "optimizer":  # the backward pass ends where the optimizer starts
+                return result
+            if phase == "optimizer":  # the backward pass ends where the optimizer starts
                 clock.backward_end = t0
+            clock.seconds[phase] = clock.seconds.get(phase, 0.0) + now - t0
             return result
 
         return wrapper

@@ -193,8 +193,8 @@ def _closed(common: dict, work: Path, cache: StageCache, opts: PosesOptions, tim
                    lambda: _map(common, work, len(names), opts, copies[0].name, "sparse_closed"),
                    (work / "sparse_closed").is_dir())
     closed = placed(again) >= placed(mapped)
-    return key, {**(again if closed else mapped), **{k: mapped[k] for k in ("seams",) if k in mapped},
-                 "loops": [*counts, closed]}
+    bridged = {"seams": mapped["seams"]} if "seams" in mapped else {}  # the gaps stay as the bridge found them
+    return key, {**(again if closed else mapped), **bridged, "loops": [*counts, closed]}
 
 
 def _exhaustive(common: dict, work: Path, cache: StageCache, opts: PosesOptions, times: list, key: str,

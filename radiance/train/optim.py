@@ -78,15 +78,13 @@ class SparseAdam(Adam):
         kind, per_cell = packet(touched.channels)
         rows = dr.arange(mi.UInt32, dr.width(touched.values) * per_cell // touched.channels)  # a packet each
         active = rows < dr.opaque(mi.UInt32, touched.count * per_cell)
-        def grid_rows():  # where each packet lies in the grid and its moments
-            return dr.gather(mi.UInt32, touched.cells, rows // per_cell, active) * per_cell + rows % per_cell
-
+        at = dr.gather(mi.UInt32, touched.cells, rows // per_cell, active) * per_cell + rows % per_cell
         grad = dr.gather(kind, dr.grad(touched.values), rows, active)
-        m_new = dr.lerp(grad, dr.gather(kind, m, grid_rows(), active), self.beta_1)
-        v_new = dr.lerp(dr.square(grad), dr.gather(kind, v, grid_rows(), active), self.beta_2)
+        m_new = dr.lerp(grad, dr.gather(kind, m, at, active), self.beta_1)
+        v_new = dr.lerp(dr.square(grad), dr.gather(kind, v, at, active), self.beta_2)
         # evaluated before the scatters: a scatter into an array that a pending read still holds copies it.
-        # Only the moments are kept: the rows and new values are recomputed in the scatters' kernel (writing
-        # and reading them back cost more: 5 of the 13 arrays)
+        # Only the moments: ``at`` and the new values are recomputed in the scatters' kernel, cheaper than
+        # writing them out and reading them back (13 arrays of the touched rows, now 8)
         dr.eval(m_new, v_new)
         tf = mi.Float64(t)
         debias = dr.sqrt(1 - dr.power(mi.Float64(self.beta_2), tf)) / (1 - dr.power(mi.Float64(self.beta_1), tf))
@@ -95,7 +93,6 @@ class SparseAdam(Adam):
         dr.make_opaque(scale)  # one value, computed once rather than in every lane
         x_new = dr.fma(m_new * dr.rsqrt(v_new + self.epsilon ** 2), scale,
                        dr.gather(kind, dr.detach(touched.values), rows, active))
-        at = grid_rows()
         dr.scatter(m, m_new, at, active)
         dr.scatter(v, v_new, at, active)
         dr.scatter(value.array, x_new, at, active)
