@@ -24,9 +24,9 @@ from radiance.settings import (MODELS, direction, folder, internal, positive_flo
 AUTO_GRID_RES_MAX = 224
 AUTO_START_FRACTION = 0.4  # 64 of 160, the fixed start that the table benchmarks were measured with
 AUTO_DISTORTION = 0.01  # with a background grid: beer 24.19 -> 24.90 dB at 6 epochs (README, photos)
-AUTO_ENTROPY = 0.01  # with a background grid, from a quarter of the run: clears the box's haze (README)
+AUTO_ENTROPY = 0.01  # with a background grid, from half an epoch on: clears the box's haze (README)
 # A config.json written before these settings existed: what its run had instead of the default
-BEFORE_SETTING = {"fit": {"entropy_weight": 0.0}, "field": {"outer_detail": 0}}
+BEFORE_SETTING = {"fit": {"entropy_weight": 0.0, "entropy_epochs": 1e6}, "field": {"outer_detail": 0}}
 
 
 @dataclass
@@ -90,9 +90,11 @@ class FitConfig:
     occupancy_threshold: a cell is empty when its (dilated) per-step opacity is below this.
     occupancy_every: steps between occupancy-grid refreshes; occupancy_start: epochs before the first.
     distortion_weight, entropy_weight: -1 (the default) is auto: AUTO_DISTORTION / AUTO_ENTROPY when a
-        background grid is fitted (photos), 0 otherwise (resolved and saved). entropy_start: fraction of
-        the run before the entropy term is switched on (from the start it keeps the surfaces from
-        forming: every ray's opacity starts small).
+        background grid is fitted (photos), 0 otherwise (resolved and saved). The entropy term is switched
+        on after entropy_start of the run or entropy_epochs epochs, whichever comes first (from the start
+        it keeps the surfaces from forming: every ray's opacity starts small). Beer's 9 epochs from epoch
+        0.5 instead of 2.25: -0.7 dB at epoch 1, +0.3, +0.7, +0.2 at epochs 2-4, the same 31.14 dB at the end, epoch 3
+        reached in 219 s instead of 266 (the box's haze, coloured at every sample, clears sooner).
     epochs: 0 = sized to the dataset (radiance.schedule.default_epochs; resolved and saved).
     budget_minutes: 0 = no limit; eval_every: 0 = at epoch ends only.
     """
@@ -114,6 +116,7 @@ class FitConfig:
                                     model="grid", metavar="X",
                                     default_text=f"{AUTO_ENTROPY} with a background grid, else 0")
     entropy_start: float = internal(0.25)
+    entropy_epochs: float = internal(0.5)
     upsample_epochs: tuple[float, ...] = internal((0.25, 0.5))
     step_ratio: float = internal(0.5)
     weight_threshold: float = internal(1e-3)

@@ -6,7 +6,7 @@ colour detail grid finer than it (detail_resolution). How big:
 one voxel per pixel footprint unless the config says (auto_grid_res). While fitting: the grid grows from
 grid_res_start to grid_res in geometric steps (resolution_schedule), the occupancy grid is refreshed every
 occupancy_every steps after occupancy_start epochs, the box-entropy term is switched on after entropy_start
-of the run, and TV, distortion and entropy terms join the colour loss. At the first growth, a world box
+of the run or entropy_epochs, whichever comes first, and TV, distortion and entropy terms join the colour loss. At the first growth, a world box
 without a background grid shrinks to the cells the coarse grid found occupied, with a margin (shrunk_box),
 so the finer grids spend their cells on the object; the checkpoints' geometry records the box chosen.
 """
@@ -249,7 +249,7 @@ class GridModel:
     def before_step(self, opt, step: int, steps: Steps) -> None:
         """Grow the grid where resolution_schedule says (Adam's moments of the resized grids restart), at
         the first growth over the shrunk box when there is one (can_shrink), and switch the entropy term on
-        from entropy_start of the run."""
+        from entropy_start of the run or entropy_epochs, whichever comes first."""
         schedule = resolution_schedule(self.cfg, steps.per_epoch)
         res = schedule.get(step)
         if res is not None and res != self.field.res:
@@ -260,7 +260,8 @@ class GridModel:
                 chosen = tuple(float(v) for v in (*box[0], *box[1]))
                 self.cfg = replace(self.cfg, field=replace(self.cfg.field, box=chosen))
         fc = self.cfg.fit
-        self.field.entropy_on = fc.entropy_weight > 0 and step >= fc.entropy_start * steps.total
+        start = min(fc.entropy_start * steps.total, fc.entropy_epochs * steps.per_epoch)
+        self.field.entropy_on = fc.entropy_weight > 0 and step >= start
 
     def after_step(self, opt, step: int, steps: Steps) -> None:
         """Refresh the occupancy grid every occupancy_every steps from occupancy_start epochs on."""

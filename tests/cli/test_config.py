@@ -22,7 +22,7 @@ def test_json_round_trip_keeps_every_setting():
     assert isinstance(again.fit.upsample_epochs, tuple)
 
 
-def test_a_config_saved_before_the_entropy_term_or_the_detail_grid_resumes_without_them():
+def test_a_config_saved_before_a_setting_resumes_as_its_run_was_fitted():
     import json
 
     raw = json.loads(RunConfig.default().to_json())
@@ -31,6 +31,8 @@ def test_a_config_saved_before_the_entropy_term_or_the_detail_grid_resumes_witho
     assert RunConfig.from_json(RunConfig.default().to_json()).fit.entropy_weight == -1.0  # auto, as saved
     del raw["field"]["outer_detail"]  # nor a background detail grid
     assert RunConfig.from_json(json.dumps(raw)).field.outer_detail == 0
+    del raw["fit"]["entropy_epochs"]  # its entropy term started at entropy_start of the run alone
+    assert RunConfig.from_json(json.dumps(raw)).fit.entropy_epochs >= 1e6
 
 
 def test_presets_differ_in_size():

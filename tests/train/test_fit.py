@@ -233,7 +233,7 @@ def test_steady_state_steps_compile_no_new_kernels(data, background_grid, detail
         cfg.field.outer_detail = detail
     ds = load_dataset(data)
     model = build_model(cfg, scene_of(ds))
-    model.field.entropy_on = background_grid  # fit() switches it on a quarter into the run
+    model.field.entropy_on = background_grid  # fit() switches it on half an epoch into the run
     background = resolve_background(cfg, ds)
     opt = make_optimizer(model, model.field.initial_params(), background)
     rays = training_rays(ds)

@@ -133,3 +133,9 @@ def test_grid_grows_on_schedule_and_switches_entropy_on_late():
     assert model.field.entropy_on and model.field.res == 32
     assert tuple(opt["density"].shape[:3]) == model.field.shape
     assert math.isclose(model.learning_rates(0.0)["density"], model.cfg.fit.lr_grid)
+    model.cfg.fit.entropy_epochs = 0.5  # a long run: on after half an epoch, not a quarter of the run
+    long_run = Steps(per_epoch=4, total=80)
+    model.before_step(opt, 1, long_run)
+    assert not model.field.entropy_on
+    model.before_step(opt, 2, long_run)
+    assert model.field.entropy_on
