@@ -93,8 +93,9 @@ class FitConfig:
         background grid is fitted (photos), 0 otherwise (resolved and saved). The entropy term is switched
         on after entropy_start of the run or entropy_epochs epochs, whichever comes first (from the start
         it keeps the surfaces from forming: every ray's opacity starts small). Beer's 9 epochs from epoch
-        0.5 instead of 2.25: -0.7 dB at epoch 1, +0.3, +0.7, +0.2 at epochs 2-4, the same 31.14 dB at the end, epoch 3
-        reached in 219 s instead of 266 (the box's haze, coloured at every sample, clears sooner).
+        0.5 instead of 2.25: -0.7 dB at epoch 1, +0.3, +0.7, +0.2 at epochs 2-4, the same 31.14 dB at the
+        end, epoch 3 reached in 219 s instead of 266 (the box's haze, coloured at every sample, clears
+        sooner).
     epochs: 0 = sized to the dataset (radiance.schedule.default_epochs; resolved and saved).
     budget_minutes: 0 = no limit; eval_every: 0 = at epoch ends only.
     """

@@ -6,9 +6,10 @@ colour detail grid finer than it (detail_resolution). How big:
 one voxel per pixel footprint unless the config says (auto_grid_res). While fitting: the grid grows from
 grid_res_start to grid_res in geometric steps (resolution_schedule), the occupancy grid is refreshed every
 occupancy_every steps after occupancy_start epochs, the box-entropy term is switched on after entropy_start
-of the run or entropy_epochs, whichever comes first, and TV, distortion and entropy terms join the colour loss. At the first growth, a world box
-without a background grid shrinks to the cells the coarse grid found occupied, with a margin (shrunk_box),
-so the finer grids spend their cells on the object; the checkpoints' geometry records the box chosen.
+of the run or entropy_epochs, whichever comes first, and TV, distortion and entropy terms join the colour
+loss. At the first growth, a world box without a background grid shrinks to the cells the coarse grid
+found occupied, with a margin (shrunk_box), so the finer grids spend their cells on the object; the
+checkpoints' geometry records the box chosen.
 """
 
 from __future__ import annotations
