@@ -3,7 +3,8 @@
 Prints seconds per step, density and colour samples per ray, the occupied fraction, the most expensive
 kernels (Dr.Jit's kernel history), where a step's time goes (the same steps again, each phase waited for:
 the march, recording the cells a batch touches, the rest of the forward pass, the backward pass, the
-optimizer) and how many colour samples each weight threshold would keep.
+optimizer), the cells each grid's lookups touch, the density samples of the box and of the background
+grid, the opacity's quartiles, and how many colour samples each weight threshold would keep.
 
     .venv/bin/python benchmarks/fit_profile.py out/bench/fit_speed [--batch-rays 4096] [--steps 4]
 """
@@ -114,14 +115,14 @@ class PhaseClock:
     """Times a step's phases, waiting for Dr.Jit's kernels at each boundary (so the step runs a little
     slower than unwatched): the march and the cell records (field.grid's march functions and
     field.cells.TouchedCells.record, wrapped), the rest of the forward pass (to the model's total loss), the
-    backward pass, the optimizer's step."""
+    backward pass, the optimizer's step; and the cells each grid's lookups touched."""
 
     def __init__(self, dr, model):
         import radiance.field.grid as grid
         from radiance.field.cells import TouchedCells
         from radiance.train.optim import SparseAdam
 
-        self.dr, self.model, self.seconds = dr, model, {}
+        self.dr, self.model, self.seconds, self.cells = dr, model, {}, {}
         self.saved = [(grid, "march", grid.march), (grid, "march_unbounded", grid.march_unbounded),
                       (TouchedCells, "record", TouchedCells.record), (SparseAdam, "step", SparseAdam.step)]
         names = {"march": "march", "march_unbounded": "march", "record": "cell records", "step": "optimizer"}
@@ -136,6 +137,8 @@ class PhaseClock:
         def wrapper(*args, **kwargs):
             if phase == "optimizer":  # the backward pass's gradients, evaluated before the optimizer's clock
                 opt = args[0]
+                for key, touched in opt.touched.by_key.items():
+                    clock.cells[key] = clock.cells.get(key, 0) + touched.count
                 clock.dr.eval([clock.dr.grad(t.values) for t in opt.touched.by_key.values()],
                               [clock.dr.grad(entry[0]) for entry in opt.state.values()])
             clock.wait()
@@ -175,28 +178,35 @@ class PhaseClock:
         rest = ms["forward"] - ms.get("march", 0.0) - ms.get("cell records", 0.0)
         return (f"phases, each waited for ({ms['step']:.0f} ms/step): march {ms.get('march', 0.0):.0f} ms, "
                 f"cell records {ms.get('cell records', 0.0):.0f} ms, rest of the forward pass {rest:.0f} ms, "
-                f"backward {ms['backward']:.0f} ms, optimizer {ms['optimizer']:.0f} ms")
+                f"backward {ms['backward']:.0f} ms, optimizer {ms['optimizer']:.0f} ms\ncells touched per step: "
+                + ", ".join(f"{key} {count / steps / 1e3:.0f}k" for key, count in self.cells.items()))
 
 
 def print_thresholds(field, rays, n: int) -> None:
-    """Colour samples per ray and weight mass left out, for several MLP weight thresholds."""
+    """Per ray of a random batch, through the field's own march: density samples, the box's and the
+    background's, the opacity's quartiles, and for several weight thresholds the colour samples kept and
+    the weight mass left out."""
     import drjit as dr
     import mitsuba as mi
 
-    from radiance.field.volume import composite_weights, march
+    from radiance.field.volume import ndc_rays
 
     ids = mi.UInt32(np.random.default_rng(1).choice(rays.count, n).astype(np.uint32))
     o, d = dr.gather(mi.Array3f, rays.origins, ids), dr.gather(mi.Array3f, rays.dirs, ids)
+    if field.ndc is not None:
+        nd = ndc_rays(field.ndc, o, d)
+        o, d = nd.origins, nd.dirs
     with dr.suspend_grad():
-        step = field.step * field.step_ratio
-        max_samples = int(np.ceil(np.linalg.norm(field.box_max - field.box_min) / step)) + 1
-        s = march(o, d, field.box_min, field.box_max, step, max_samples, dr.full(mi.Float, 0.5, n), field.occupied)
-        p = dr.gather(mi.Array3f, o, s.ray) + s.t * dr.gather(mi.Array3f, d, s.ray)
-        w = np.asarray(composite_weights(s.ray, field.sigma(p) * step, n))
+        s, _, _, w = field.march_weights(o, d, dr.full(mi.Float, 0.5, n))
+    w, ray = np.asarray(w), np.asarray(s.ray)
+    outer = np.asarray(s.outer) if field.outer else np.zeros(len(w), bool)
+    quartiles = np.percentile(np.bincount(ray, weights=w, minlength=n), [25, 50, 75])
+    print(f"density samples/ray {len(w) / n:.1f} (box {(~outer).sum() / n:.1f}, background {outer.sum() / n:.1f}); "
+          f"opacity quartiles {quartiles[0]:.2f} / {quartiles[1]:.2f} / {quartiles[2]:.2f}")
     for threshold in (1e-4, 1e-3, 3e-3, 1e-2):
         keep = w > threshold
-        print(f"weight > {threshold:g}: {keep.sum() / n:5.1f} colour samples/ray, "
-              f"weight mass left out {w[~keep].sum() / n:.4f} per ray")
+        print(f"weight > {threshold:g}: {keep.sum() / n:5.1f} colour samples/ray (background "
+              f"{(keep & outer).sum() / n:.1f}), weight mass left out {w[~keep].sum() / n:.4f} per ray")
 
 
 if __name__ == "__main__":

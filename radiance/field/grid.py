@@ -297,25 +297,12 @@ class VoxelField:
         if self.ndc is not None:
             nd = ndc_rays(self.ndc, origins, dirs)
             origins, dirs = nd.origins, nd.dirs
-        step = self.step * self.step_ratio
-        diag = float(np.linalg.norm(self.box_max - self.box_min))
-        max_samples = int(math.ceil(diag / step)) + 1
-        if self.outer:
-            s = march_unbounded(origins, dirs, self.box_min, self.box_max, step, max_samples, self.cfg.outer_samples,
-                                self.outer_near, jitter, self.occupied, self.occupied_outer)
-        else:
-            s = march(origins, dirs, self.box_min, self.box_max, step, max_samples, jitter, self.occupied)
+        s, p, tau, w = self.march_weights(origins, dirs, jitter)
         n_density = dr.width(s.ray)
         if n_density == 0:
             zero = dr.zeros(mi.Float, n_rays)
             return RayOutput(rgb=mi.Array3f(background) + mi.Array3f(zero), opacity=zero, depth=zero,
                              n_density=0, n_color=0)
-        d = dr.gather(mi.Array3f, dirs, s.ray)
-        p = dr.gather(mi.Array3f, origins, s.ray) + s.t * d
-        tau = self._optical_depth(s, p, dr.gather(mi.Array3f, origins, s.ray), d, step)
-        dr.eval(tau)  # once: each kernel that reads it would otherwise repeat the lookups
-        w = composite_weights(s.ray, tau, n_rays)
-        dr.eval(w)
         opacity = ray_sum(w, s.ray, n_rays)
         depth = ray_sum(w * s.t, s.ray, n_rays)
         if self.ndc is not None:  # the mean NDC distance, in world units (a mean of world t would let the
@@ -340,12 +327,34 @@ class VoxelField:
         rgb = rgb + (1.0 - opacity) * background
         spread = entropy = None
         if self.distortion_weight > 0 and dr.grad_enabled(w):
-            spread = self._distortion(s, w, step, diag, n_rays)
+            diag = float(np.linalg.norm(self.box_max - self.box_min))
+            spread = self._distortion(s, w, self.step * self.step_ratio, diag, n_rays)
         if self.entropy_on and dr.grad_enabled(w):  # the box's own opacity: background samples left out
             box_tau = ray_sum(dr.select(s.outer, 0.0, tau) if self.outer else tau, s.ray, n_rays)
             entropy = binary_entropy(1.0 - dr.exp(-box_tau))
         return RayOutput(rgb=rgb, opacity=opacity, depth=depth, n_density=n_density, n_color=n_color,
                          distortion=spread, entropy=entropy)
+
+    def march_weights(self, origins: mi.Array3f, dirs: mi.Array3f, jitter: mi.Float) -> tuple:
+        """The samples along rays (in the field's own space: world, or NDC rays already converted), kept
+        where the occupancy grids say, with their points, optical depths and compositing weights (the last
+        two evaluated); (empty Samples, None, None, None) when no sample is kept."""
+        step = self.step * self.step_ratio
+        max_samples = int(math.ceil(float(np.linalg.norm(self.box_max - self.box_min)) / step)) + 1
+        if self.outer:
+            s = march_unbounded(origins, dirs, self.box_min, self.box_max, step, max_samples, self.cfg.outer_samples,
+                                self.outer_near, jitter, self.occupied, self.occupied_outer)
+        else:
+            s = march(origins, dirs, self.box_min, self.box_max, step, max_samples, jitter, self.occupied)
+        if dr.width(s.ray) == 0:
+            return s, None, None, None
+        d = dr.gather(mi.Array3f, dirs, s.ray)
+        p = dr.gather(mi.Array3f, origins, s.ray) + s.t * d
+        tau = self._optical_depth(s, p, dr.gather(mi.Array3f, origins, s.ray), d, step)
+        dr.eval(tau)  # once: each kernel that reads it would otherwise repeat the lookups
+        w = composite_weights(s.ray, tau, dr.width(origins))
+        dr.eval(w)
+        return s, p, tau, w
 
     def _optical_depth(self, s, p: mi.Point3f, o: mi.Array3f, d: mi.Array3f, step: float) -> mi.Float:
         """Optical depth of each sample (at points p, on rays o + t d): density x step in the box, the outer
