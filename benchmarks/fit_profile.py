@@ -4,7 +4,8 @@ Prints seconds per step, density and colour samples per ray, the occupied fracti
 kernels (Dr.Jit's kernel history), where a step's time goes (the same steps again, each phase waited for:
 the march, recording the cells a batch touches, the rest of the forward pass, the backward pass, the
 optimizer), the cells each grid's lookups touch, the density samples of the box and of the background
-grid, the opacity's quartiles, and how many colour samples each weight threshold would keep.
+grid (and those marched, before early ray termination), the opacity's quartiles, and how many colour
+samples each weight threshold would keep.
 
     .venv/bin/python benchmarks/fit_profile.py out/bench/fit_speed [--batch-rays 4096] [--steps 4]
 """
@@ -198,11 +199,12 @@ def print_thresholds(field, rays, n: int) -> None:
         o, d = nd.origins, nd.dirs
     with dr.suspend_grad():
         s, _, _, w = field.march_weights(o, d, dr.full(mi.Float, 0.5, n))
+        marched = dr.width(field.march_weights(o, d, dr.full(mi.Float, 0.5, n), stop_early=False)[0].ray)
     w, ray = np.asarray(w), np.asarray(s.ray)
     outer = np.asarray(s.outer) if field.outer else np.zeros(len(w), bool)
     quartiles = np.percentile(np.bincount(ray, weights=w, minlength=n), [25, 50, 75])
-    print(f"density samples/ray {len(w) / n:.1f} (box {(~outer).sum() / n:.1f}, background {outer.sum() / n:.1f}); "
-          f"opacity quartiles {quartiles[0]:.2f} / {quartiles[1]:.2f} / {quartiles[2]:.2f}")
+    print(f"density samples/ray {len(w) / n:.1f} (box {(~outer).sum() / n:.1f}, background {outer.sum() / n:.1f}) "
+          f"of {marched / n:.1f} marched (the rest behind where the ray turned opaque); opacity quartiles {quartiles[0]:.2f} / {quartiles[1]:.2f} / {quartiles[2]:.2f}")
     for threshold in (1e-4, 1e-3, 3e-3, 1e-2):
         keep = w > threshold
         print(f"weight > {threshold:g}: {keep.sum() / n:5.1f} colour samples/ray (background "

@@ -24,7 +24,9 @@ class RayOutput:
     rgb: Array3f (n_rays,) composited colour; opacity: Float (n_rays,) in [0, 1];
     depth: Float (n_rays,) weight-summed distance along the ray (world units), not normalised by opacity
         (an NDC field: opacity x the world distance of the weight-averaged NDC distance);
-    n_density, n_color: samples that reached the density lookup and the colour decoder (Python ints).
+    n_density, n_color: samples that reached the density lookup and the colour decoder (Python ints);
+        not counted: those VoxelField's early ray termination dropped after a first lookup without
+        gradients.
     distortion: Float (1,) mean distortion loss of the batch (t in box diagonals), when gradients are on.
     entropy: Float (1,) mean binary entropy of the rays' box-only opacity, when gradients and the field's
         entropy term are on.

@@ -9,8 +9,11 @@ batch touches keep their values and moments; the dense Adam would only have deca
 
 Dr.Jit keeps each parameter's Adam state in a private tuple, ``opt.state[key] = (value, promoted, lr,
 (t, m, v, v_max))``: t the UInt32 step count, m and v the first and second moment estimates (flat arrays
-of the parameter's size), v_max AMSGrad's (None here). adam_moments / set_adam_moments are the only code
-that knows this layout; tests/train/test_optim.py pins it, so a Dr.Jit upgrade that changes it fails there.
+of the parameter's size), v_max AMSGrad's (None here). SparseAdam's grids keep that tuple with the two
+moments in one array, (t, mv, None, None): per packet of a grid row (field.cells.packet: 4 channels, or
+1), its m then its v, so that an update at a random row reads and writes one cache line, not two.
+adam_moments / set_adam_moments are the only code that knows these layouts; tests/train/test_optim.py
+pins them, so a Dr.Jit upgrade that changes Adam's fails there.
 """
 
 from __future__ import annotations
@@ -40,8 +43,8 @@ class Moments:
 
 class SparseAdam(Adam):
     """Dr.Jit's Adam, except for the parameters named in ``sparse``: those are held without gradients, and a
-    step updates only the entries the step's lookups recorded in ``touched``. Their state has Adam's
-    layout (value, promoted, lr, (t, m, v, None)), so checkpoints and the moment adapter read them alike."""
+    step updates only the entries the step's lookups recorded in ``touched``. Their moments are interleaved
+    (the module docstring): state (value, promoted, lr, (t, mv, None, None))."""
 
     def __init__(self, lr: float, sparse: tuple[str, ...] = ()):
         self.sparse = frozenset(sparse)
@@ -54,6 +57,13 @@ class SparseAdam(Adam):
             # in memory of its own, as the steps write into it (an array from numpy may share numpy's)
             entry = self.state[key]
             self.state[key] = (type(entry[0])(owned(dr.detach(entry[0]).array), entry[0].shape), *entry[1:])
+
+    def _reset(self, key: str, value, promoted: bool) -> None:
+        if key not in self.sparse:
+            super()._reset(key, value, promoted)
+            return
+        mv = dr.opaque(mi.Float, 0, 2 * dr.width(value.array))
+        self.state[key] = (value, promoted, None, (mi.UInt32(0), mv, None, None))
 
     def step(self, **kwargs) -> None:
         """Adam's step on the dense parameters, then the sparse update of the touched entries; one eval."""
@@ -68,10 +78,10 @@ class SparseAdam(Adam):
         dr.eval()
 
     def _sparse_step(self, key: str) -> None:
-        value, promoted, lr, (t, m, v, v_max) = self.state[key]
+        value, promoted, lr, (t, mv, _, _) = self.state[key]
         t = t + 1
         dr.make_opaque(t)  # Adam starts it as a literal: its bias correction would be baked into a new kernel each step
-        self.state[key] = (value, promoted, lr, (t, m, v, v_max))
+        self.state[key] = (value, promoted, lr, (t, mv, None, None))
         touched = self.touched.by_key.get(key)
         if touched is None:  # the batch missed this grid
             return
@@ -80,12 +90,16 @@ class SparseAdam(Adam):
         active = rows < dr.opaque(mi.UInt32, touched.count * per_cell)
         at = dr.gather(mi.UInt32, touched.cells, rows // per_cell, active) * per_cell + rows % per_cell
         grad = dr.gather(kind, dr.grad(touched.values), rows, active)
-        m_new = dr.lerp(grad, dr.gather(kind, m, at, active), self.beta_1)
-        v_new = dr.lerp(dr.square(grad), dr.gather(kind, v, at, active), self.beta_2)
+        width = 4 if kind is mi.Vector4f else 1
+        pair = dr.gather(mi.ArrayXf, mv, at, active, shape=(2 * width, dr.width(rows)))  # one packet: m, v
+        m_old, v_old = (kind(*pair[:width]), kind(*pair[width:])) if width > 1 else (pair[0], pair[1])
+        m_new = dr.lerp(grad, m_old, self.beta_1)
+        v_new = dr.lerp(dr.square(grad), v_old, self.beta_2)
         # evaluated before the scatters: a scatter into an array that a pending read still holds copies it.
         # Only the moments: ``at`` and the new values are recomputed in the scatters' kernel, cheaper than
         # writing them out and reading them back (13 arrays of the touched rows, now 8)
         dr.eval(m_new, v_new)
+        del pair, m_old, v_old  # pending reads of mv: the scatter below would copy it
         tf = mi.Float64(t)
         debias = dr.sqrt(1 - dr.power(mi.Float64(self.beta_2), tf)) / (1 - dr.power(mi.Float64(self.beta_1), tf))
         rate = dr.opaque(mi.Float, self.lr if lr is None else lr)  # changes every step: never a literal
@@ -93,8 +107,8 @@ class SparseAdam(Adam):
         dr.make_opaque(scale)  # one value, computed once rather than in every lane
         x_new = dr.fma(m_new * dr.rsqrt(v_new + self.epsilon ** 2), scale,
                        dr.gather(kind, dr.detach(touched.values), rows, active))
-        dr.scatter(m, m_new, at, active)
-        dr.scatter(v, v_new, at, active)
+        moments = [*m_new, *v_new] if width > 1 else [m_new, v_new]
+        dr.scatter(mv, mi.ArrayXf(*moments), at, active)  # one scatter: two into one array split the kernel
         dr.scatter(value.array, x_new, at, active)
 
 
@@ -143,21 +157,37 @@ def _adam_entry(opt: Adam, key: str):
     return value, promoted, lr, t, m, v, v_max
 
 
+def _packet_width(value) -> int:
+    """Floats per packet of an interleaved-moment grid's rows (field.cells.packet)."""
+    kind, _ = packet(value.shape[-1])
+    return 4 if kind is mi.Vector4f else 1
+
+
 def adam_moments(opt: Adam, key: str) -> Moments:
     """The Adam state of parameter ``key`` as plain numbers."""
-    _, _, _, t, m, v, _ = _adam_entry(opt, key)
-    return Moments(int(np.asarray(t).reshape(-1)[0]), np.asarray(m), np.asarray(v))
+    value, _, _, t, m, v, _ = _adam_entry(opt, key)
+    step = int(np.asarray(t).reshape(-1)[0])
+    if v is None:  # SparseAdam's interleaved moments
+        pairs = np.asarray(m).reshape(-1, 2, _packet_width(value))
+        return Moments(step, pairs[:, 0].ravel(), pairs[:, 1].ravel())
+    return Moments(step, np.asarray(m), np.asarray(v))
 
 
 def set_adam_moments(opt: Adam, key: str, moments: Moments) -> None:
     """Replace the Adam state of parameter ``key`` (the value and learning rate stay)."""
     value, promoted, lr, t, m, v, v_max = _adam_entry(opt, key)
+    size = dr.width(value.array) if dr.is_tensor_v(value) else dr.width(value)
     for name, array in (("m", moments.m), ("v", moments.v)):
-        if np.asarray(array).size != dr.width(m):
+        if np.asarray(array).size != size:
             raise ValueError(f"optimizer state opt.{key}.{name} has the wrong size")
     flat = type(m)  # from numpy arrays, not Python numbers: a literal step count would be baked into kernels
-    opt.state[key] = (value, promoted, lr, (type(t)(np.array([moments.t], np.uint32)), owned(flat(moments.m)),
-                                            owned(flat(moments.v)), v_max))
+    step = type(t)(np.array([moments.t], np.uint32))
+    if v is None:  # SparseAdam's interleaved moments
+        width = _packet_width(value)
+        pairs = np.stack([np.asarray(a, np.float32).reshape(-1, width) for a in (moments.m, moments.v)], axis=1)
+        opt.state[key] = (value, promoted, lr, (step, owned(flat(pairs.ravel())), None, v_max))
+        return
+    opt.state[key] = (value, promoted, lr, (step, owned(flat(moments.m)), owned(flat(moments.v)), v_max))
 
 
 def moment_arrays(opt: Adam) -> dict[str, np.ndarray]:

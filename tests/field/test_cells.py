@@ -7,7 +7,7 @@ import pytest
 from drjit.opt import Adam
 
 from radiance.field.cells import TouchedCells, blend, corners, hashed_corners
-from radiance.train.optim import SparseAdam
+from radiance.train.optim import SparseAdam, adam_moments, load_moments, moment_arrays
 
 SHAPE = (5, 6, 7)  # (Z, Y, X)
 
@@ -61,7 +61,7 @@ def test_sparse_adam_moves_the_touched_entries_as_adam_does_and_leaves_the_rest_
     u = points(50, seed=3)
     opt, ref = SparseAdam(lr=0.1, sparse=("g",)), Adam(lr=0.1)
     opt["g"], ref["g"] = mi.TensorXf(values), mi.TensorXf(values)
-    index = opt["g"].array.index
+    index, moments = opt["g"].array.index, opt.state["g"][3][1].index
     for step in range(3):
         record = opt.touched
         loss = dr.sum(dr.square(record.lookup("g", opt["g"].array, channels, corners(u, SHAPE))[0] - 2.0))
@@ -75,6 +75,36 @@ def test_sparse_adam_moves_the_touched_entries_as_adam_does_and_leaves_the_rest_
     assert moved.any() and not moved.all()
     assert np.allclose(got[moved], want[moved], atol=1e-5)  # the same Adam where the batch looked
     assert opt["g"].array.index == index  # updated in place: no copy of the grid per step
+    assert opt.state["g"][3][1].index == moments  # nor of its moments
+    # the interleaved moments read back as Adam's own, untouched entries at zero
+    mine, adam = adam_moments(opt, "g"), adam_moments(ref, "g")
+    assert mine.t == adam.t == 3
+    for a, b in ((mine.m, adam.m), (mine.v, adam.v)):
+        assert np.allclose(a[moved], b[moved], rtol=1e-4, atol=1e-9) and not a[~moved].any()
+
+
+@pytest.mark.parametrize("channels", [3, 8])  # interleaved one channel at a time, and in packets of 4
+def test_sparse_adam_resumed_from_checkpoint_arrays_steps_as_the_one_that_went_on(channels):
+    u = points(50, seed=3)
+
+    def step(opt):
+        dr.backward(dr.sum(dr.square(opt.touched.lookup("g", opt["g"].array, channels, corners(u, SHAPE))[0] - 2.0)))
+        opt.step()
+
+    opt = SparseAdam(lr=0.1, sparse=("g",))
+    opt["g"] = mi.TensorXf(grid(channels))
+    step(opt)
+    step(opt)
+    arrays = moment_arrays(opt)
+    assert arrays["opt.g.m"].size == arrays["opt.g.v"].size == grid(channels).size
+    copy = SparseAdam(lr=0.1, sparse=("g",))
+    copy["g"] = mi.TensorXf(np.asarray(opt["g"]))
+    load_moments(copy, arrays)
+    step(opt)
+    step(copy)
+    np.testing.assert_array_equal(np.asarray(copy["g"]), np.asarray(opt["g"]))
+    with pytest.raises(ValueError, match="opt.g.v"):
+        load_moments(copy, {**arrays, "opt.g.v": np.zeros(3, np.float32)})
 
 
 def test_march_gives_every_occupied_step_inside_each_chord_ray_by_ray():

@@ -1,5 +1,7 @@
 """Finite-difference checks of the gradients of grid lookups and of compositing."""
 
+import math
+
 import drjit as dr
 import mitsuba as mi
 import numpy as np
@@ -107,3 +109,38 @@ def test_total_variation_of_a_single_spike():
     assert float(field.tv_loss(params)[0]) == pytest.approx(6 / (3 * 8**3))
     params["density"] = mi.TensorXf(np.full((8, 8, 8, 1), 3.0, dtype=np.float32))
     assert float(field.tv_loss(params)[0]) == 0.0
+
+
+def test_rays_stop_where_they_turn_opaque_and_render_and_learn_as_if_they_went_on(monkeypatch):
+    # A wall fills the back of the box (x cells 3-7): behind its first cells a ray's transmittance is below
+    # 1e-4, so the march drops those samples (EARLY_STOP_DEPTH); colour, opacity, depth and the density
+    # gradient stay what the whole march gives.
+    import radiance.field.grid as grid
+
+    field, params = small_field()
+    density = np.asarray(params["density"]).copy()
+    density[:, :, 3:] = 12.0
+    rng = np.random.default_rng(5)
+    n = 64
+    origins = mi.Array3f(*np.tile([[-3.0], [0.0], [0.0]], (1, n)).astype(np.float32))
+    dirs = dr.normalize(mi.Array3f(1.0, *rng.uniform(-0.2, 0.2, (2, n)).astype(np.float32)))
+    jitter = mi.Float(rng.random(n).astype(np.float32))
+
+    def render():
+        values = mi.TensorXf(density)
+        dr.enable_grad(values)
+        field.load(dict(params, density=values))
+        out = field.render(origins, dirs, jitter, mi.Array3f(0.1, 0.2, 0.9))
+        dr.backward(dr.sum(out.rgb.x + 2.0 * out.rgb.z + out.depth))
+        return out, np.asarray(dr.grad(values))
+
+    stopped, stopped_grad = render()
+    monkeypatch.setattr(grid, "EARLY_STOP_DEPTH", math.inf)
+    whole, whole_grad = render()
+    assert stopped.n_density < 0.7 * whole.n_density
+    assert np.asarray(whole.opacity).min() > 0.9999
+    for a, b, atol in ((stopped.rgb, whole.rgb, 2e-4), (stopped.opacity, whole.opacity, 2e-4),
+                       (stopped.depth, whole.depth, 5e-4)):  # depth: the weight dropped, < 1e-4, times t < 5
+        np.testing.assert_allclose(np.asarray(a), np.asarray(b), atol=atol)
+    assert np.abs(whole_grad).max() > 0
+    np.testing.assert_allclose(stopped_grad, whole_grad, atol=1e-3 * np.abs(whole_grad).max())
