@@ -34,7 +34,9 @@ EXTRA_KEYS = ("background", "exposure")  # optimised beside the field, saved as 
 
 @dataclass(frozen=True)
 class Moments:
-    """Adam's state of one parameter: t (steps taken), m and v: (size,) float32 first and second moments."""
+    """Adam's state of one parameter: t (steps taken), m and v: float32 first and second moments, (size,)
+    or, read from SparseAdam's interleaved array, (size / packet, packet) views of it (no copy: a
+    checkpoint writes them in chunks)."""
 
     t: int
     m: np.ndarray
@@ -169,7 +171,7 @@ def adam_moments(opt: Adam, key: str) -> Moments:
     step = int(np.asarray(t).reshape(-1)[0])
     if v is None:  # SparseAdam's interleaved moments
         pairs = np.asarray(m).reshape(-1, 2, _packet_width(value))
-        return Moments(step, pairs[:, 0].ravel(), pairs[:, 1].ravel())
+        return Moments(step, pairs[:, 0], pairs[:, 1])
     return Moments(step, np.asarray(m), np.asarray(v))
 
 

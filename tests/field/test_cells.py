@@ -79,7 +79,7 @@ def test_sparse_adam_moves_the_touched_entries_as_adam_does_and_leaves_the_rest_
     # the interleaved moments read back as Adam's own, untouched entries at zero
     mine, adam = adam_moments(opt, "g"), adam_moments(ref, "g")
     assert mine.t == adam.t == 3
-    for a, b in ((mine.m, adam.m), (mine.v, adam.v)):
+    for a, b in ((mine.m.ravel(), adam.m), (mine.v.ravel(), adam.v)):  # (rows, packet) views, flattened
         assert np.allclose(a[moved], b[moved], rtol=1e-4, atol=1e-9) and not a[~moved].any()
 
 
@@ -97,6 +97,7 @@ def test_sparse_adam_resumed_from_checkpoint_arrays_steps_as_the_one_that_went_o
     step(opt)
     arrays = moment_arrays(opt)
     assert arrays["opt.g.m"].size == arrays["opt.g.v"].size == grid(channels).size
+    assert np.may_share_memory(arrays["opt.g.m"], arrays["opt.g.v"])  # views of the one array, not copies
     copy = SparseAdam(lr=0.1, sparse=("g",))
     copy["g"] = mi.TensorXf(np.asarray(opt["g"]))
     load_moments(copy, arrays)
