@@ -7,7 +7,7 @@ import pytest
 from drjit.opt import Adam
 
 from radiance.field.cells import TouchedCells, blend, corners, hashed_corners
-from radiance.train.optim import SparseAdam, adam_moments, load_moments, moment_arrays
+from radiance.train.optim import SparseAdam, adam_moments
 
 SHAPE = (5, 6, 7)  # (Z, Y, X)
 
@@ -81,31 +81,6 @@ def test_sparse_adam_moves_the_touched_entries_as_adam_does_and_leaves_the_rest_
     assert mine.t == adam.t == 3
     for a, b in ((mine.m.ravel(), adam.m), (mine.v.ravel(), adam.v)):  # (rows, packet) views, flattened
         assert np.allclose(a[moved], b[moved], rtol=1e-4, atol=1e-9) and not a[~moved].any()
-
-
-@pytest.mark.parametrize("channels", [3, 8])  # interleaved one channel at a time, and in packets of 4
-def test_sparse_adam_resumed_from_checkpoint_arrays_steps_as_the_one_that_went_on(channels):
-    u = points(50, seed=3)
-
-    def step(opt):
-        dr.backward(dr.sum(dr.square(opt.touched.lookup("g", opt["g"].array, channels, corners(u, SHAPE))[0] - 2.0)))
-        opt.step()
-
-    opt = SparseAdam(lr=0.1, sparse=("g",))
-    opt["g"] = mi.TensorXf(grid(channels))
-    step(opt)
-    step(opt)
-    arrays = moment_arrays(opt)
-    assert arrays["opt.g.m"].size == arrays["opt.g.v"].size == grid(channels).size
-    assert np.may_share_memory(arrays["opt.g.m"], arrays["opt.g.v"])  # views of the one array, not copies
-    copy = SparseAdam(lr=0.1, sparse=("g",))
-    copy["g"] = mi.TensorXf(np.asarray(opt["g"]))
-    load_moments(copy, arrays)
-    step(opt)
-    step(copy)
-    np.testing.assert_array_equal(np.asarray(copy["g"]), np.asarray(opt["g"]))
-    with pytest.raises(ValueError, match="opt.g.v"):
-        load_moments(copy, {**arrays, "opt.g.v": np.zeros(3, np.float32)})
 
 
 def test_march_gives_every_occupied_step_inside_each_chord_ray_by_ray():

@@ -11,11 +11,12 @@ import pytest
 from drjit.opt import Adam
 
 from radiance.config import RunConfig
+from radiance.field.cells import corners
 from radiance.field.grid import MLP_KEY
 from radiance.field.nerf import COARSE_KEY, FINE_KEY
 from radiance.train.grid_model import resolution_schedule
 from radiance.train.model import Steps
-from radiance.train.optim import (Moments, adam_moments, load_moments, make_optimizer, moment_arrays,
+from radiance.train.optim import (Moments, SparseAdam, adam_moments, load_moments, make_optimizer, moment_arrays,
                                   set_adam_moments, set_learning_rates)
 from radiance.train.registry import model_from_geometry
 
@@ -58,21 +59,50 @@ def test_written_moments_drive_the_next_step():
     assert adam_moments(opt, "x").t == 5
 
 
+def resumes_as_it_went_on(opt: Adam, copy: Adam, key: str, step) -> dict:
+    """Load opt's checkpoint arrays into ``copy`` (which holds opt's values), step both: the same values
+    after; a moment of the wrong size is refused by name. Returns the arrays."""
+    arrays = moment_arrays(opt)
+    load_moments(copy, arrays)
+    step(opt)
+    step(copy)
+    np.testing.assert_array_equal(np.asarray(copy[key]), np.asarray(opt[key]))
+    with pytest.raises(ValueError, match=f"opt.{key}.v"):
+        load_moments(copy, {**arrays, f"opt.{key}.v": np.zeros(5, np.float32)})
+    return arrays
+
+
 def test_moments_round_trip_through_checkpoint_arrays():
     opt = Adam(lr=0.05)
     opt["x"] = mi.Float(1.0, 2.0, 3.0)
     for _ in range(3):
         adam_step(opt)
-    arrays = moment_arrays(opt)
-    assert set(arrays) == {"opt.x.m", "opt.x.v", "opt.x.t"} and arrays["opt.x.t"].dtype == np.uint32
     copy = Adam(lr=0.05)
     copy["x"] = opt["x"]
-    load_moments(copy, arrays)
-    adam_step(opt)
-    adam_step(copy)
-    np.testing.assert_array_equal(np.asarray(copy["x"]), np.asarray(opt["x"]))
-    with pytest.raises(ValueError, match="opt.x.m"):
-        load_moments(copy, {**arrays, "opt.x.m": np.zeros(5, np.float32)})
+    arrays = resumes_as_it_went_on(opt, copy, "x", adam_step)
+    assert set(arrays) == {"opt.x.m", "opt.x.v", "opt.x.t"} and arrays["opt.x.t"].dtype == np.uint32
+
+
+@pytest.mark.parametrize("channels", [3, 8])  # interleaved one channel at a time, and in packets of 4
+def test_sparse_adam_moments_round_trip_through_checkpoint_arrays_as_views(channels):
+    shape = (5, 6, 7)
+    values = np.random.default_rng(0).normal(0, 1, (*shape, channels)).astype(np.float32)
+    u = mi.Point3f(np.random.default_rng(3).uniform(0, 1, (3, 50)).astype(np.float32))
+
+    def step(opt):
+        lookup = opt.touched.lookup("g", opt["g"].array, channels, corners(u, shape))[0]
+        dr.backward(dr.sum(dr.square(lookup - 2.0)))
+        opt.step()
+
+    opt = SparseAdam(lr=0.1, sparse=("g",))
+    opt["g"] = mi.TensorXf(values)
+    step(opt)
+    step(opt)
+    copy = SparseAdam(lr=0.1, sparse=("g",))
+    copy["g"] = mi.TensorXf(np.asarray(opt["g"]))
+    arrays = resumes_as_it_went_on(opt, copy, "g", step)
+    assert arrays["opt.g.m"].size == arrays["opt.g.v"].size == values.size
+    assert np.may_share_memory(arrays["opt.g.m"], arrays["opt.g.v"])  # views of the one array, not copies
 
 
 def test_loaded_moments_are_copies_of_the_checkpoint_arrays():
