@@ -356,28 +356,39 @@ class VoxelField:
             s = march(origins, dirs, self.box_min, self.box_max, step, max_samples, jitter, self.occupied)
         if dr.width(s.ray) == 0:
             return s, None, None, None
+        first = None
         if stop_early:
-            s = self._until_opaque(s, origins, dirs, step)
+            s, first = self._until_opaque(s, origins, dirs, step)
         d = dr.gather(mi.Array3f, dirs, s.ray)
         p = dr.gather(mi.Array3f, origins, s.ray) + s.t * d
-        tau = self._optical_depth(s, p, dr.gather(mi.Array3f, origins, s.ray), d, step)
+        if first is not None and not self._differentiable():  # the first pass's depths are the ones wanted
+            tau = first
+        else:
+            tau = self._optical_depth(s, p, dr.gather(mi.Array3f, origins, s.ray), d, step)
         dr.eval(tau)  # once: each kernel that reads it would otherwise repeat the lookups
         w = composite_weights(s.ray, tau, dr.width(origins))
         dr.eval(w)
         return s, p, tau, w
 
-    def _until_opaque(self, s: Samples, origins: mi.Array3f, dirs: mi.Array3f, step: float) -> Samples:
-        """The samples in front of where their ray's optical depth reaches EARLY_STOP_DEPTH (early ray
-        termination), found by a first pass of optical depths without gradients (no cells recorded); the
-        samples kept are the same front parts of the same rays, so their weights do not change. On the
-        200-pixel table this drops 31% of the samples, on beer 8%."""
+    def _until_opaque(self, s: Samples, origins: mi.Array3f, dirs: mi.Array3f, step: float) -> tuple:
+        """(Samples, Float): the samples in front of where their ray's optical depth reaches EARLY_STOP_DEPTH
+        (early ray termination), found by a first pass of optical depths without gradients (no cells
+        recorded), and their optical depths from that pass. The samples kept are the same front parts of
+        the same rays, so their weights do not change. On the 200-pixel table this drops 31% of the
+        samples, on beer 8%."""
         with dr.suspend_grad():
             o, d = dr.gather(mi.Array3f, origins, s.ray), dr.gather(mi.Array3f, dirs, s.ray)
             tau = self._optical_depth(s, o + s.t * d, o, d, step)
             keep = dr.compress(sum_before(tau, ray_starts(s.ray, dr.width(origins))) < EARLY_STOP_DEPTH)
         if dr.width(keep) == dr.width(s.ray):
-            return s
-        return Samples(*(None if a is None else dr.gather(type(a), a, keep) for a in (s.ray, s.t, s.outer, s.spacing)))
+            return s, tau
+        kept = Samples(*(None if a is None else dr.gather(type(a), a, keep) for a in (s.ray, s.t, s.outer, s.spacing)))
+        return kept, dr.gather(mi.Float, tau, keep)
+
+    def _differentiable(self) -> bool:
+        """Whether a render now builds gradients: the decoder's weights or a grid have them on (a training
+        step, or a test's dense grid); never inside dr.suspend_grad (render.image)."""
+        return any(dr.grad_enabled(self.params[key]) for key in (MLP_KEY, *self.grid_keys) if key in self.params)
 
     def _optical_depth(self, s, p: mi.Point3f, o: mi.Array3f, d: mi.Array3f, step: float) -> mi.Float:
         """Optical depth of each sample (at points p, on rays o + t d): density x step in the box, the outer

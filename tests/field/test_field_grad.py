@@ -135,6 +135,10 @@ def test_rays_stop_where_they_turn_opaque_and_render_and_learn_as_if_they_went_o
         return out, np.asarray(dr.grad(values))
 
     stopped, stopped_grad = render()
+    with dr.suspend_grad():  # without gradients the first pass's optical depths are used as they are
+        plain = field.render(origins, dirs, jitter, mi.Array3f(0.1, 0.2, 0.9))
+    for a, b in ((plain.rgb, stopped.rgb), (plain.opacity, stopped.opacity), (plain.depth, stopped.depth)):
+        np.testing.assert_allclose(np.asarray(a), np.asarray(b), atol=1e-6)
     monkeypatch.setattr(grid, "EARLY_STOP_DEPTH", math.inf)
     whole, whole_grad = render()
     assert stopped.n_density < 0.7 * whole.n_density
