@@ -52,11 +52,12 @@ def parse() -> argparse.Namespace:
     return p.parse_args()
 
 
-def run(cmd: list[str], label: str) -> float:
-    """Run a child to its end; its wall time (s). Exits when it fails."""
+def run(cmd: list[str], label: str, **options) -> float:
+    """Run a child to its end (``options``: subprocess.run's, such as cwd and env); its wall time (s).
+    Exits when it fails."""
     print(f"\n== {label}: {' '.join(cmd)}", flush=True)
     t0 = time.perf_counter()
-    if subprocess.run(cmd).returncode:
+    if subprocess.run(cmd, **options).returncode:
         sys.exit(f"{label} failed")
     return time.perf_counter() - t0
 
@@ -125,8 +126,6 @@ def main() -> int:
     if not (data / "transforms_train.json").is_file():
         run([sys.executable, "-m", "radiance.cli", "synth", "table", str(data), "--views", "100", "--test-views", "5",
              "--res", "200"], "dataset")
-    if not args.keep:
-        shutil.rmtree(out, ignore_errors=True)
     out.mkdir(parents=True, exist_ok=True)
     py = sys.executable
     fit = [py, "-m", "radiance.cli", "fit", str(data), "--no-progress"]
