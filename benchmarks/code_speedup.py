@@ -23,9 +23,10 @@ import os
 import subprocess
 import sys
 import tarfile
+import tempfile
 from pathlib import Path
 
-from peers import first_reach, run
+from peers import run
 
 from radiance.cores import sgemm_gflops
 
@@ -44,16 +45,22 @@ def parse() -> argparse.Namespace:
 
 
 def extract(rev: str, dest: Path) -> None:
-    """The tree of commit ``rev`` written into the new folder ``dest`` (kept when it is already there)."""
+    """The tree of commit ``rev`` written into the new folder ``dest`` (kept when an earlier run wrote it),
+    through a temporary folder beside it, so that an interrupted extraction never looks complete."""
     if (dest / "radiance" / "cli.py").is_file():
         return
+    if dest.exists():
+        sys.exit(f"code_speedup: {dest} is not a tree this benchmark extracted; remove it or pick another --out")
     got = subprocess.run(["git", "-C", str(ROOT), "archive", rev], capture_output=True)
     if got.returncode:
         sys.exit(f"code_speedup: git archive {rev} failed ({got.stderr.decode().strip()}); "
                  "a shallow clone needs `git fetch --unshallow`")
-    dest.mkdir(parents=True)
-    with tarfile.open(fileobj=io.BytesIO(got.stdout)) as tar:
-        tar.extractall(dest, filter="data")
+    dest.parent.mkdir(parents=True, exist_ok=True)
+    with tempfile.TemporaryDirectory(dir=dest.parent) as tmp:
+        tree = Path(tmp) / "tree"
+        with tarfile.open(fileobj=io.BytesIO(got.stdout)) as tar:
+            tar.extractall(tree, filter="data")
+        tree.rename(dest)
 
 
 def epochs(run_dir: Path) -> list[tuple[float, float]]:
@@ -101,10 +108,10 @@ def main() -> int:
         last_old, last_new = old[-1][0] - old[-2][0], new[-1][0] - new[-2][0]
         print(f"the last epoch alone (the steady state): {last_old:.1f} s against {last_new:.1f} s, "
               f"{last_old / last_new:.2f}x")
-    hit = first_reach(new, p_old)
+    reached = [k for k, (_, p) in enumerate(new, 1) if p >= p_old]
     print(f"today's code reaches {args.old}'s final {p_old:.2f} dB " +
-          (f"by epoch {next(k for k, (t, p) in enumerate(new, 1) if p >= p_old)} ({hit:.1f} s, "
-           f"{t_old / hit:.1f}x sooner)" if hit else "at no epoch's end"))
+          (f"by epoch {reached[0]} ({new[reached[0] - 1][0]:.1f} s, {t_old / new[reached[0] - 1][0]:.1f}x sooner)"
+           if reached else "at no epoch's end"))
     return 0
 
 
