@@ -31,7 +31,9 @@ that samples it sparsely as to one that samples it densely. Where the photos res
 than its cells (cfg.outer_detail > 0), a detail grid of that many cells per axis adds to the first
 DETAIL_CHANNELS features of each background sample (the colour logits): values in hashed rows
 (field.cells.hashed_corners, at most DETAIL_SLOTS), so the finer cells cost memory only up to a bound; the
-coarse grid still holds the density, the detail grid the texture of the floor and walls.
+coarse grid still holds the density, the detail grid the texture of the floor and walls. Only a ray's
+background samples of weight above DETAIL_WEIGHT look the detail grid up (render): the texture is where
+the weight is, and the faint rest (a third of beer's coloured samples) would touch most of its cells.
 
 Forward-facing captures (``ndc``, a frame.NdcSpace): the box is a box of normalized device coordinates
 reaching from the near plane to infinity, so samples uniform in it are linear in disparity (as NeRF's
@@ -67,6 +69,7 @@ EARLY_STOP_DEPTH = -math.log(1e-4)
 GRID_KEYS = ("density", "features", "outer_density", "outer_features", "outer_detail")  # updated sparsely
 DETAIL_CHANNELS = 4  # the detail grid's channels: added to the colour logits and the first decoder feature
 DETAIL_SLOTS = 1 << 23  # rows of the detail grid at most (128 MiB of values at 4 channels; 2^21 before 2026-12-18)
+DETAIL_WEIGHT = 5e-3  # a ray's background samples above this weight add the detail grid's features
 
 
 def grid_shape(box_min, box_max, res: int) -> tuple[int, int, int]:
@@ -236,20 +239,29 @@ class VoxelField:
         raw = self._lookup("outer_density", corners(self.outer_unit(p), self.outer_occupancy.shape))[0]
         return softplus(raw + self.outer_shift)
 
-    def features(self, p: mi.Point3f, outer: mi.Bool | None = None) -> list[mi.Float]:
+    def features(self, p: mi.Point3f, outer: mi.Bool | None = None, fine: mi.Bool | None = None) -> list[mi.Float]:
         """The feature vectors (C Floats) at world points; ``outer`` marks points whose features come from
-        the outer grid (by_region: each grid is looked up at its own points only)."""
-        return by_region(outer, p, lambda q: self._lookup("features", corners(self.unit(q), self.shape)),
-                         self._outer_features)
+        the outer grid (by_region: each grid is looked up at its own points only), ``fine`` the background
+        points that add the detail grid's (None: all of them)."""
+        return by_region(outer, p, lambda q, _: self._lookup("features", corners(self.unit(q), self.shape)),
+                         lambda q, idx: self._outer_features(q, None if fine is None else dr.gather(mi.Bool, fine, idx)))
 
-    def _outer_features(self, p: mi.Point3f) -> list[mi.Float]:
+    def _outer_features(self, p: mi.Point3f, fine: mi.Bool | None = None) -> list[mi.Float]:
         """The feature vectors at background points: the outer grid's, plus the detail grid's in the first
-        DETAIL_CHANNELS where there is one."""
+        DETAIL_CHANNELS where there is one, at the points ``fine`` marks (None: all)."""
         u = self.outer_unit(p)
         feats = self._lookup("outer_features", corners(u, self.outer_occupancy.shape))
         if not self.detail_res:
             return feats
-        detail = self._lookup("outer_detail", hashed_corners(u, self.detail_res, self.detail_slots))
+        if fine is None:
+            detail = self._lookup("outer_detail", hashed_corners(u, self.detail_res, self.detail_slots))
+        else:  # looked up at the marked points alone, zero elsewhere
+            idx = dr.compress(fine)
+            at = hashed_corners(dr.gather(mi.Point3f, u, idx), self.detail_res, self.detail_slots)
+            detail = [dr.zeros(mi.Float, dr.width(p)) for _ in range(DETAIL_CHANNELS)]
+            if dr.width(idx):
+                for d, v in zip(detail, self._lookup("outer_detail", at)):
+                    dr.scatter(d, v, idx)
         return [f + e for f, e in zip(feats, detail)] + feats[len(detail):]
 
     def color(self, p: mi.Point3f, d: mi.Array3f, outer: mi.Bool | None = None) -> mi.Array3f:
@@ -324,8 +336,8 @@ class VoxelField:
         if n_color:
             ray_c = dr.gather(mi.UInt32, s.ray, sel)
             outer = dr.gather(mi.Bool, s.outer, sel) if self.outer else None
-            feats = self.features(dr.gather(mi.Array3f, p, sel), outer)
             w_c = dr.gather(mi.Float, w, sel, mode=dr.ReduceMode.Local)  # Local: see render.sum_before
+            feats = self.features(dr.gather(mi.Array3f, p, sel), outer, dr.detach(w_c) > DETAIL_WEIGHT)
             dr.eval(feats, w_c)  # once, not in each sum's kernel
             norm = dr.rcp(dr.maximum(opacity, MIN_SHADED_OPACITY))
             shift = self.shading([ray_sum(w_c * f, ray_c, n_rays) * norm for f in feats], view_dirs)
@@ -393,7 +405,7 @@ class VoxelField:
     def _optical_depth(self, s, p: mi.Point3f, o: mi.Array3f, d: mi.Array3f, step: float) -> mi.Float:
         """Optical depth of each sample (at points p, on rays o + t d): density x step in the box, the outer
         density x the interval's contracted length (_outer_span) beyond it."""
-        tau = by_region(s.outer, p, lambda q: [self.sigma(q) * step], lambda q: [self.outer_tau(q)])[0]
+        tau = by_region(s.outer, p, lambda q, _: [self.sigma(q) * step], lambda q, _: [self.outer_tau(q)])[0]
         return dr.select(s.outer, tau * self._outer_span(o, d, s), tau) if self.outer else tau
 
     def _outer_span(self, o: mi.Array3f, d: mi.Array3f, s) -> mi.Float:
@@ -496,17 +508,18 @@ def owned_tensor(array: np.ndarray) -> mi.TensorXf:
 
 
 def by_region(outer: mi.Bool | None, p: mi.Point3f, inner: Callable, far: Callable) -> list[mi.Float]:
-    """inner(points) at the points inside the box and far(points) at the background ones (``outer``; None:
-    all inside), each a list of Floats, merged back in the points' order. Each side runs on its own points
+    """inner(points, idx) at the points inside the box and far(points, idx) at the background ones
+    (``outer``; None: all inside; idx: their indices in p), each a list of Floats, merged back in the
+    points' order. Each side runs on its own points
     only (compressed): looking every point up in both grids and selecting would double the lookups and
     record cells a point never reads."""
     if outer is None:
-        return inner(p)
+        return inner(p, dr.arange(mi.UInt32, dr.width(p)))
     merged = None
     for idx, values_at in ((dr.compress(~outer), inner), (dr.compress(outer), far)):
         if dr.width(idx) == 0:
             continue
-        values = values_at(dr.gather(type(p), p, idx))
+        values = values_at(dr.gather(type(p), p, idx), idx)
         if merged is None:
             merged = [dr.zeros(mi.Float, dr.width(p)) for _ in values]
         for m, v in zip(merged, values):

@@ -119,36 +119,36 @@ def march_unbounded(origins, dirs, box_min, box_max, step: float, max_inner: int
     is (from t_near, a ray through the box kept a few of them there). Samples.spacing holds each outer
     sample's disparity step (its ray's); outer samples are kept where ``occupied_outer(p)``.
 
-    Each ray has max_inner + n_outer slots, the box's first, so the kept samples are in order.
+    Each ray's lanes (_lanes) are its samples inside the box's chord, then its n_outer: the kept samples
+    are in order, and no lane is spent on the rest of the longest chord.
     """
-    n_rays = dr.width(origins)
     t_in, t_out = ray_box(origins, dirs, box_min, box_max)
     hit = t_in < t_out
     start = dr.select(hit, dr.rcp(dr.maximum(t_out, 1e-6)), 1.0 / t_near)  # disparity of the first outer sample
     spacing = start / n_outer
-    dr.eval(t_in, t_out, hit, start, spacing)
-    slots = max_inner + n_outer
+    n_inner = dr.select(hit, mi.UInt32(dr.clip(dr.ceil((t_out - t_in) / step - jitter), 0, max_inner)), 0)
+    dr.eval(t_in, t_out, start, spacing, n_inner)
 
-    def place(idx):
-        ray = idx // slots
-        s = idx - ray * slots
+    def place(ray, k):
         j = dr.gather(mi.Float, jitter, ray)
-        inner = s < max_inner
+        before = dr.gather(mi.UInt32, n_inner, ray)
+        inner = k < before
         du = dr.gather(mi.Float, spacing, ray)
-        t_inner = dr.gather(mi.Float, t_in, ray) + (mi.Float(s) + j) * step
+        t_inner = dr.gather(mi.Float, t_in, ray) + (mi.Float(k) + j) * step
         # the last slot's disparity can round to 0 (t = inf, then NaN): keep it at 1% of a slot or more
-        disparity = dr.gather(mi.Float, start, ray) - (mi.Float(s - max_inner) + j) * du
+        disparity = dr.gather(mi.Float, start, ray) - (mi.Float(mi.Int32(k) - mi.Int32(before)) + j) * du
         t_outer = dr.rcp(dr.maximum(disparity, 0.01 * du))
-        valid = ~inner | (dr.gather(mi.Bool, hit, ray) & (t_inner < dr.gather(mi.Float, t_out, ray)))
-        return ray, dr.select(inner, t_inner, t_outer), ~inner, valid, dr.select(inner, 0.0, du)
+        valid = ~inner | (t_inner < dr.gather(mi.Float, t_out, ray))
+        return dr.select(inner, t_inner, t_outer), ~inner, valid, dr.select(inner, 0.0, du)
 
-    ray, t, outer, valid, _ = place(dr.arange(mi.UInt32, n_rays * slots))
+    ray, k = _lanes(n_inner + n_outer)
+    t, outer, valid, _ = place(ray, k)
     p = dr.gather(mi.Array3f, origins, ray) + t * dr.gather(mi.Array3f, dirs, ray)
-    keep = valid & dr.select(outer, occupied_outer(p), occupied(p))
-    sel = dr.compress(keep)
+    sel = dr.compress(valid & dr.select(outer, occupied_outer(p), occupied(p)))
     if dr.width(sel) == 0:
         return Samples(ray=mi.UInt32(), t=mi.Float(), outer=mi.Bool(), spacing=mi.Float())
-    ray, t, outer, _, du = place(sel)
+    ray, k = dr.gather(mi.UInt32, ray, sel), dr.gather(mi.UInt32, k, sel)
+    t, outer, _, du = place(ray, k)
     return Samples(ray=ray, t=t, outer=outer, spacing=du)
 
 

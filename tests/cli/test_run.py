@@ -108,7 +108,7 @@ def test_a_budget_ends_the_fit_and_every_output_comes_from_its_last_checkpoint(t
     err = capsys.readouterr().err
     assert stages(err) == dict.fromkeys(ALL, "running")
     plan = re.search(r"plan: 7 training images of 8 at \d+x\d+ px, [\d,]+ rays per epoch, 50 epochs: about "
-                     r"\d+ s of training at an expected [\d.]+k rays/s \(these cores' sgemm \d+ GFLOP/s; "
+                     r"\d+ (s|min) of training at an expected [\d.]+k rays/s \(these cores' sgemm \d+ GFLOP/s; "
                      r"grid\+background trained at [\d.]+k where it ran at [\d.]+\); the 0.0005-minute budget "
                      r"stops it first", err)
     assert plan, err

@@ -21,12 +21,12 @@ def test_unbounded_march_is_front_to_back_and_puts_background_behind_the_box_fro
     o = rng.normal(size=(n, 3)) * 3
     d = rng.normal(size=(n, 3))
     d /= np.linalg.norm(d, axis=1, keepdims=True)
+    jitter = rng.random(n).astype(np.float32)
     s = march_unbounded(mi.Array3f(o.T.astype(np.float32)), mi.Array3f(d.T.astype(np.float32)), [-1, -1, -1],
-                        [1, 1, 1], 0.1, 40, n_outer, t_near, mi.Float(rng.random(n).astype(np.float32)),
-                        everywhere, everywhere)
+                        [1, 1, 1], 0.1, 40, n_outer, t_near, mi.Float(jitter), everywhere, everywhere)
     ray, t, outer, spacing = np.asarray(s.ray), np.asarray(s.t), np.asarray(s.outer), np.asarray(s.spacing)
     assert np.all(np.diff(ray) >= 0)
-    crossing = 0
+    crossing, off_by_one = 0, 0
     for r in range(n):
         tt, oo, du = t[ray == r], outer[ray == r], spacing[ray == r]
         assert np.all(np.diff(tt) > 0)  # sorted
@@ -44,7 +44,11 @@ def test_unbounded_march_is_front_to_back_and_puts_background_behind_the_box_fro
         else:  # through the box: free space in front of it, background only behind it, from its exit
             assert tt[oo].min() > t_out * 0.999 and disparity.max() > 1.0 / t_out - du[oo][0]
             crossing += (~oo).any()
-    assert crossing > 10
+            # every step of the chord is a box sample (float32 rounding may move one at its ends)
+            chord = np.count_nonzero(t_in + (np.arange(40) + jitter[r]) * 0.1 < t_out)
+            assert abs((~oo).sum() - chord) <= 1
+            off_by_one += (~oo).sum() != chord
+    assert crossing > 10 and off_by_one <= 3
 
 
 def test_contraction_keeps_the_box_and_squeezes_infinity_into_the_shell():
@@ -224,6 +228,33 @@ def test_the_detail_grid_adds_to_the_background_colour_features_only_and_is_chec
     del state["outer_detail"]  # a run fitted without one, resumed with one
     with pytest.raises(InputError, match="--outer-detail"):
         field.params_from_state(state)
+
+
+def test_only_the_background_points_marked_fine_add_the_detail_grid_and_get_its_gradient():
+    """render() marks its heavier background samples (weight > DETAIL_WEIGHT): the rest take the coarse
+    features alone and send the detail grid no gradient."""
+    from radiance.field.cells import hashed_corners
+    from radiance.field.grid import DETAIL_CHANNELS
+
+    cfg = FieldConfig(grid_res=8, grid_res_start=8, features=6, hidden=8, outer_res=4, outer_detail=16)
+    field = VoxelField(cfg, [-1] * 3, [1] * 3, outer_near=0.5)
+    rng = np.random.default_rng(4)
+    params = {k: mi.TensorXf(rng.normal(size=v.shape).astype(np.float32)) if isinstance(v, mi.TensorXf) else v
+              for k, v in field.initial_params().items()}
+    dr.enable_grad(params["outer_detail"])
+    field.load(params)
+    pts = rng.uniform(1.5, 3, size=(200, 3)).astype(np.float32)  # all outside the box
+    p, marked = mi.Point3f(pts.T), rng.random(200) < 0.3
+    got = field.features(p, mi.Bool(np.ones(200, bool)), mi.Bool(marked))
+    u = field.outer_unit(p)
+    coarse = field._lookup("outer_features", corners(u, field.outer_occupancy.shape))
+    detail = field._lookup("outer_detail", hashed_corners(u, 16, 16 ** 3))
+    for c in range(cfg.features):
+        add = np.where(marked, np.asarray(detail[c]), 0.0) if c < DETAIL_CHANNELS else 0.0
+        assert np.allclose(np.asarray(got[c]), np.asarray(coarse[c]) + add, atol=1e-5)
+    dr.backward(sum(dr.sum(f) for f in got))
+    grad = np.asarray(dr.grad(params["outer_detail"]))
+    assert grad.sum() == pytest.approx(DETAIL_CHANNELS * marked.sum(), rel=1e-4)
 
 
 def test_a_checkpoints_detail_grid_keeps_the_rows_it_was_hashed_into():
