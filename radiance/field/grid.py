@@ -33,7 +33,7 @@ DETAIL_CHANNELS features of each background sample (the colour logits): values i
 (field.cells.hashed_corners, at most DETAIL_SLOTS), so the finer cells cost memory only up to a bound; the
 coarse grid still holds the density, the detail grid the texture of the floor and walls. Only a ray's
 background samples of weight above DETAIL_WEIGHT look the detail grid up (render): the texture is where
-the weight is, and the faint rest (a third of beer's coloured samples) would touch most of its cells.
+the weight is, and the faint rest (73% of beer's background colour samples) would touch most of its cells.
 
 Forward-facing captures (``ndc``, a frame.NdcSpace): the box is a box of normalized device coordinates
 reaching from the near plane to infinity, so samples uniform in it are linear in disparity (as NeRF's
@@ -69,7 +69,7 @@ EARLY_STOP_DEPTH = -math.log(1e-4)
 GRID_KEYS = ("density", "features", "outer_density", "outer_features", "outer_detail")  # updated sparsely
 DETAIL_CHANNELS = 4  # the detail grid's channels: added to the colour logits and the first decoder feature
 DETAIL_SLOTS = 1 << 23  # rows of the detail grid at most (128 MiB of values at 4 channels; 2^21 before 2026-12-18)
-DETAIL_WEIGHT = 5e-3  # a ray's background samples above this weight add the detail grid's features
+DETAIL_WEIGHT = 1e-2  # a ray's background samples above this weight add the detail grid's features
 
 
 def grid_shape(box_min, box_max, res: int) -> tuple[int, int, int]:
