@@ -243,8 +243,10 @@ class VoxelField:
         """The feature vectors (C Floats) at world points; ``outer`` marks points whose features come from
         the outer grid (by_region: each grid is looked up at its own points only), ``fine`` the background
         points that add the detail grid's (None: all of them)."""
-        return by_region(outer, p, lambda q, _: self._lookup("features", corners(self.unit(q), self.shape)),
-                         lambda q, idx: self._outer_features(q, None if fine is None else dr.gather(mi.Bool, fine, idx)))
+        def far(q, idx):
+            return self._outer_features(q, None if fine is None else dr.gather(mi.Bool, fine, idx))
+
+        return by_region(outer, p, lambda q, _: self._lookup("features", corners(self.unit(q), self.shape)), far)
 
     def _outer_features(self, p: mi.Point3f, fine: mi.Bool | None = None) -> list[mi.Float]:
         """The feature vectors at background points: the outer grid's, plus the detail grid's in the first
@@ -510,9 +512,8 @@ def owned_tensor(array: np.ndarray) -> mi.TensorXf:
 def by_region(outer: mi.Bool | None, p: mi.Point3f, inner: Callable, far: Callable) -> list[mi.Float]:
     """inner(points, idx) at the points inside the box and far(points, idx) at the background ones
     (``outer``; None: all inside; idx: their indices in p), each a list of Floats, merged back in the
-    points' order. Each side runs on its own points
-    only (compressed): looking every point up in both grids and selecting would double the lookups and
-    record cells a point never reads."""
+    points' order. Each side runs on its own points only (compressed): looking every point up in both
+    grids and selecting would double the lookups and record cells a point never reads."""
     if outer is None:
         return inner(p, dr.arange(mi.UInt32, dr.width(p)))
     merged = None
